@@ -1,0 +1,110 @@
+"""Actor-critic networks of the paper (REFERENCE.md "Training budgets and hyperparameters").
+
+MiniGrid: a CNN over the egocentric 7x7x3 symbolic view (3 conv layers, 2x2 kernels, 16/32/64
+channels, ReLU), concatenated with a mission embedding and the agent direction, then separate
+actor and critic heads of two 64-unit layers. Fetch (and any flat-vector observation): an MLP of
+two 128-unit layers per head.
+
+Both networks return `(logits, value)`; masking is the learner's business (mrbt_jax.ppo) so that
+the same network serves masked and unmasked ablations.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: mission tokens are embedded with a table of this many rows unless the env says otherwise
+DEFAULT_MISSION_VOCAB = 64
+
+
+def _orthogonal(scale: float):
+    return nn.initializers.orthogonal(scale)
+
+
+class _Head(nn.Module):
+    """Two hidden layers then a linear output, orthogonal init as in common PPO practice."""
+
+    hidden: int
+    out: int
+    out_scale: float
+
+    @nn.compact
+    def __call__(self, x):
+        for _ in range(2):
+            x = nn.tanh(nn.Dense(self.hidden, kernel_init=_orthogonal(np.sqrt(2)))(x))
+        return nn.Dense(self.out, kernel_init=_orthogonal(self.out_scale))(x)
+
+
+class _MissionEmbedding(nn.Module):
+    """Token ids -> learned vectors, flattened. One-hot matmul rather than a gather so that an
+    out-of-range id gives a zero vector instead of NaN (run.py checks the range up front)."""
+
+    vocab: int
+    features: int = 8
+
+    @nn.compact
+    def __call__(self, tokens):
+        one_hot = jax.nn.one_hot(tokens, self.vocab, dtype=jnp.float32)
+        emb = nn.Dense(self.features, use_bias=False)(one_hot)
+        return emb.reshape(*tokens.shape[:-1], -1)
+
+
+class MiniGridActorCritic(nn.Module):
+    num_actions: int
+    mission_vocab: int = DEFAULT_MISSION_VOCAB
+    hidden: int = 64
+
+    @nn.compact
+    def __call__(self, obs: Mapping[str, jax.Array]):
+        img = obs["image"].astype(jnp.float32)
+        x = img
+        for ch in (16, 32, 64):
+            x = nn.relu(nn.Conv(ch, (2, 2), padding="VALID")(x))
+        feats = [x.reshape(*img.shape[:-3], -1)]
+        if "mission" in obs:
+            feats.append(_MissionEmbedding(self.mission_vocab)(obs["mission"]))
+        if "direction" in obs:
+            feats.append(jax.nn.one_hot(obs["direction"], 4, dtype=jnp.float32))
+        h = jnp.concatenate(feats, axis=-1)
+        logits = _Head(self.hidden, self.num_actions, 0.01, name="actor")(h)
+        value = _Head(self.hidden, 1, 1.0, name="critic")(h)[..., 0]
+        return logits, value
+
+
+class MLPActorCritic(nn.Module):
+    """For flat observations: obs["state"] (float vector) plus optional mission tokens."""
+
+    num_actions: int
+    mission_vocab: int = DEFAULT_MISSION_VOCAB
+    hidden: int = 128
+
+    @nn.compact
+    def __call__(self, obs: Mapping[str, jax.Array]):
+        feats = [obs["state"].astype(jnp.float32)]
+        if "mission" in obs:
+            feats.append(_MissionEmbedding(self.mission_vocab)(obs["mission"]))
+        h = jnp.concatenate(feats, axis=-1)
+        logits = _Head(self.hidden, self.num_actions, 0.01, name="actor")(h)
+        value = _Head(self.hidden, 1, 1.0, name="critic")(h)[..., 0]
+        return logits, value
+
+
+def network_for(obs_example: Mapping[str, jax.Array], num_actions: int,
+                mission_vocab: int = DEFAULT_MISSION_VOCAB) -> nn.Module:
+    """The paper's network for an observation layout: "image" -> CNN, "state" -> MLP."""
+    if "image" in obs_example:
+        return MiniGridActorCritic(num_actions, mission_vocab)
+    if "state" in obs_example:
+        return MLPActorCritic(num_actions, mission_vocab)
+    raise ValueError(f"no network for observation keys {sorted(obs_example)}: expected 'image' (MiniGrid) "
+                     f"or 'state' (Fetch / flat vector)")
+
+
+def policy_inputs(obs: Mapping[str, jax.Array]) -> dict:
+    """The observation without the action mask (the mask shapes the distribution, it is not an input)."""
+    return {k: v for k, v in obs.items() if k != "action_mask"}
