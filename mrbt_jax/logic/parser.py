@@ -251,15 +251,15 @@ class _Checker:
         return ir.BoolOp(BOOL, self.pos(node), op, tuple(args))
 
     def visit_Compare(self, node, depth):
+        for op_node in node.ops:
+            if type(op_node) not in _CMP:
+                self.err(node, f"comparison `{type(op_node).__name__}` is not allowed",
+                         "use ==, !=, <, <=, > or >= (`in`, `is` are not part of the language)")
         terms = [self.visit(node.left, depth)] + [self.visit(c, depth) for c in node.comparators]
         srcs = [node.left] + list(node.comparators)
         pairs = []
         for i, op_node in enumerate(node.ops):
-            op = _CMP.get(type(op_node))
-            if op is None:
-                self.err(node, f"comparison `{type(op_node).__name__}` is not allowed",
-                         "use ==, !=, <, <=, > or >= (`in`, `is` are not part of the language)")
-            pairs.append(self._compare(op, terms[i], terms[i + 1], srcs[i], srcs[i + 1], node))
+            pairs.append(self._compare(_CMP[type(op_node)], terms[i], terms[i + 1], srcs[i], srcs[i + 1], node))
         if len(pairs) == 1:
             return pairs[0]
         return ir.BoolOp(BOOL, self.pos(node), "and", tuple(pairs))

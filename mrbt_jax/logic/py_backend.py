@@ -39,7 +39,7 @@ def evaluate(e: ir.Expr | ir.Formula, preds: Mapping, task: Mapping):
         a, b = ev(e.a), ev(e.b)
         if e.type.kind == "float":
             a, b = float(a), float(b)
-        return {"+": a + b, "-": a - b, "*": a * b}[e.op] if e.op != "*" else a * b
+        return a + b if e.op == "+" else (a - b if e.op == "-" else a * b)
     if isinstance(e, ir.Compare):
         a, b = ev(e.a), ev(e.b)
         if e.a.type.dims or e.b.type.dims:

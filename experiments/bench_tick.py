@@ -1,0 +1,135 @@
+"""Compiled-tick throughput: the k = 4 LockedRoom template vmapped over 2^10 .. 2^16 trees.
+
+    python -m experiments.bench_tick [out=results/bench_tick] [steps=200] [min_log2=10] [max_log2=16]
+
+Two workloads per batch size, each a jit(vmap) over trees and a lax.scan over `steps` ticks:
+- tick:        random label vectors in, the tick alone;
+- label+tick:  random LockedRoom predicate values in, the 8 formulas evaluated, then the tick.
+Compile time is reported separately. Writes bench_tick.json and bench_tick.md.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+from mrbt_jax.spec import load_spec
+from mrbt_jax.tree import build_template, compile_tree
+
+LOCKEDROOM_K4 = {
+    "task_space": "lockedroom",
+    "subtasks": [
+        {"name": "open key-room door",
+         "completion": "door_state[task.room_color] == OPEN or missing(door_state[task.room_color])",
+         "proximity": "manhattan(agent_pos, door_pos[task.room_color]) <= 1 or missing(door_pos[task.room_color])",
+         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "toggle"]},
+        {"name": "pick up key", "completion": "carrying_type == KEY and carrying_color == task.key_color",
+         "proximity": "front_pos == key_pos[task.key_color]",
+         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "pickup"]},
+        {"name": "unlock door",
+         "completion": "door_state[task.door_color] == OPEN or missing(door_state[task.door_color])",
+         "proximity": "front_pos == door_pos[task.door_color] or missing(door_pos[task.door_color])",
+         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "toggle"]},
+        {"name": "reach goal", "completion": "agent_pos == goal_pos or missing(goal_pos)",
+         "proximity": "manhattan(agent_pos, goal_pos) <= 1 or missing(goal_pos)",
+         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "forward"]},
+    ],
+}
+
+
+def _timeit(fn, *args, repeats=3):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best
+
+
+def make_workloads(mrbt, steps):
+    def tick_only(key, n):
+        def one(k):
+            labels = jax.random.bernoulli(k, 0.5, (steps, mrbt.num_formulas))
+
+            def step(state, lab):
+                state, r, mask = mrbt.tick(state, lab)
+                return state, r
+
+            return jnp.sum(jax.lax.scan(step, mrbt.init(), labels)[1])
+
+        return jax.vmap(one)(jax.random.split(key, n))
+
+    def label_tick(key, n):
+        def one(k):
+            ks = jax.random.split(k, 4)
+            small = lambda kk, shape: jax.random.randint(kk, (steps, *shape), -1, 19)  # noqa: E731
+            preds = {
+                "agent_pos": small(ks[0], (2,)), "front_pos": small(ks[0], (2,)) + 1,
+                "agent_dir": jnp.zeros((steps,), jnp.int32),
+                "carrying_type": jax.random.choice(ks[1], jnp.array([-1, 5]), (steps,)),
+                "carrying_color": jax.random.randint(ks[1], (steps,), -1, 6),
+                "key_pos": small(ks[2], (6, 2)), "door_pos": small(ks[3], (6, 2)),
+                "door_state": jax.random.randint(ks[3], (steps, 6), -1, 3),
+                "box_pos": jnp.full((steps, 6, 2), -1), "box_contains": jnp.full((steps, 6), -1),
+                "goal_pos": small(ks[2], (2,)),
+            }
+            task = {"key_color": jnp.int32(2), "room_color": jnp.int32(4), "door_color": jnp.int32(2)}
+
+            def step(state, p):
+                state, r, mask = mrbt.tick(state, mrbt.label(p, task))
+                return state, r
+
+            return jnp.sum(jax.lax.scan(step, mrbt.init(), preds)[1])
+
+        return jax.vmap(one)(jax.random.split(key, n))
+
+    return {"tick": tick_only, "label+tick": label_tick}
+
+
+def main(argv):
+    opts = {"out": "results/bench_tick", "steps": "200", "min_log2": "10", "max_log2": "16"}
+    for a in argv:
+        k, _, v = a.partition("=")
+        if k not in opts:
+            raise SystemExit(f"unknown option {k!r}; valid: {', '.join(opts)}")
+        opts[k] = v
+    steps = int(opts["steps"])
+    spec = load_spec(LOCKEDROOM_K4)
+    mrbt = compile_tree(build_template(spec.subtasks), spec.space)
+    device = jax.devices()[0]
+    rows = []
+    for name, fn in make_workloads(mrbt, steps).items():
+        for log2 in range(int(opts["min_log2"]), int(opts["max_log2"]) + 1):
+            n = 2**log2
+            f = jax.jit(fn, static_argnums=1)
+            compile_s, run_s = _timeit(f, jax.random.PRNGKey(0), n)
+            rate = n * steps / run_s
+            rows.append({"workload": name, "trees": n, "steps": steps, "compile_plus_first_run_s": compile_s,
+                         "run_s": run_s, "ticks_per_s": rate})
+            print(f"{name:11s} trees=2^{log2:<2d} {rate:12.4g} ticks/s  (first call {compile_s:.2f} s)", flush=True)
+    out = Path(opts["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"device": str(device), "platform": device.platform, "jax": jax.__version__,
+            "python": platform.python_version(), "k": spec.k, "spec": "LOCKEDROOM_K4 (inline, bench_tick.py)",
+            "command": "python -m experiments.bench_tick " + " ".join(argv)}
+    (out / "bench_tick.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    md = [f"# Compiled MRBT tick throughput ({meta['device']}, jax {meta['jax']})", "",
+          f"k = {spec.k} LockedRoom template, {steps} ticks per tree per call, best of 3.", "",
+          "| workload | trees | ticks/s | first call (s) |", "|---|---:|---:|---:|"]
+    md += [f"| {r['workload']} | {r['trees']} | {r['ticks_per_s']:.3g} | {r['compile_plus_first_run_s']:.2f} |"
+           for r in rows]
+    (out / "bench_tick.md").write_text("\n".join(md) + "\n")
+    print(f"wrote {out / 'bench_tick.json'} and {out / 'bench_tick.md'}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,164 @@
+"""The masked PPO learner: masking in the update, entropy over allowed actions, GAE with
+truncation, learning on a toy task, determinism, and chunked runs equal one run."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mrbt_jax import ppo
+from mrbt_jax.networks import MLPActorCritic
+from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+from tests.training.toy_envs import KeyCorridor, corridor_spec
+
+
+def _masked_batch(B=256, A=5, D=12, seed=0):
+    k = jax.random.split(jax.random.key(seed), 4)
+    obs = {"state": jax.random.normal(k[0], (B, D))}
+    mask = jax.random.bernoulli(k[1], 0.5, (B, A)).at[:, 0].set(True)  # at least one allowed
+    net = MLPActorCritic(A)
+    params = net.init(k[2], obs)
+    # make the policy far from uniform so masked and unmasked log-probs differ a lot
+    params = jax.tree_util.tree_map(lambda x: x * 30.0, params)
+    logits, value = jax.jit(net.apply)(params, obs)
+    action, logp = jax.jit(ppo.sample_action)(k[3], logits, mask)
+    batch = ppo.Transition(obs=obs, mask=mask, action=action, log_prob=logp, value=value,
+                           reward=None, done=None, trunc_bootstrap=None, success=None, ep_return=None,
+                           ep_length=None)
+    adv = jax.random.normal(k[0], (B,))
+    ret = jax.random.normal(k[1], (B,))
+    return net, params, batch, adv, ret, logits
+
+
+def test_sampling_never_picks_forbidden_actions():
+    net, params, batch, *_ = _masked_batch(B=1024)
+    assert bool(jnp.all(jnp.take_along_axis(batch.mask, batch.action[:, None], 1)))
+
+
+def test_update_recomputes_log_probs_under_the_mask():
+    # At the rollout's own parameters the importance ratio must be exactly 1 for every sample.
+    # Masking only at sampling gives ratio = pi_unmasked / pi_masked < 1 wherever actions are masked.
+    net, params, batch, adv, ret, logits = _masked_batch()
+    cfg = ppo.PPOConfig()
+    _, aux = ppo.ppo_loss(net, params, cfg, batch, adv, ret)
+    assert float(aux["approx_kl"]) == pytest.approx(0.0, abs=1e-7)
+    assert float(aux["clip_frac"]) == 0.0
+    # the same batch with the mask dropped in the update: the bug this test exists to catch
+    unmasked = batch._replace(mask=jnp.ones_like(batch.mask))
+    _, aux_bug = ppo.ppo_loss(net, params, cfg, unmasked, adv, ret)
+    assert float(aux_bug["approx_kl"]) > 1e-2
+
+
+def test_loss_gradient_equals_masked_distribution_reference():
+    # independent reference: the distribution renormalised over the allowed actions only
+    net, params, batch, adv, ret, _ = _masked_batch()
+    cfg = ppo.PPOConfig()
+
+    def reference_loss(p):
+        logits, value = net.apply(p, batch.obs)
+        lse = jnp.log(jnp.sum(jnp.where(batch.mask, jnp.exp(logits - logits.max(-1, keepdims=True)), 0), -1))
+        logp_all = logits - logits.max(-1, keepdims=True) - lse[:, None]
+        logp = jnp.take_along_axis(logp_all, batch.action[:, None], 1)[:, 0]
+        ratio = jnp.exp(logp - batch.log_prob)
+        a = (adv - adv.mean()) / (adv.std() + 1e-8)
+        pg = jnp.maximum(-a * ratio, -a * jnp.clip(ratio, 0.8, 1.2)).mean()
+        probs = jnp.where(batch.mask, jnp.exp(logp_all), 0.0)
+        ent = -jnp.sum(jnp.where(batch.mask, probs * logp_all, 0.0), -1).mean()
+        return pg + 0.5 * jnp.mean((ret - value) ** 2) - 0.01 * ent
+
+    g = jax.grad(lambda p: ppo.ppo_loss(net, p, cfg, batch, adv, ret)[0])(params)
+    g_ref = jax.grad(reference_loss)(params)
+    for a, b in zip(jax.tree_util.tree_leaves(g), jax.tree_util.tree_leaves(g_ref)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-4, atol=1e-6)
+
+
+def test_entropy_over_allowed_actions_only():
+    logits = jnp.array([[0.0, 0.0, 0.0, 5.0], [1.0, 2.0, 3.0, 4.0]])
+    mask = jnp.array([[True, True, False, False], [True, True, True, True]])
+    ent = ppo.masked_entropy(logits, mask)
+    assert float(ent[0]) == pytest.approx(np.log(2.0), rel=1e-6)  # uniform over two allowed actions
+    p = np.exp([1.0, 2, 3, 4]) / np.exp([1.0, 2, 3, 4]).sum()
+    assert float(ent[1]) == pytest.approx(-(p * np.log(p)).sum(), rel=1e-6)
+
+
+def test_gae_bootstraps_truncation_not_termination():
+    gamma, lam = 0.9, 0.8
+    # one env, 4 steps: step 1 truncated (time limit, bootstrap V(final)=2.0), step 3 terminated
+    value = jnp.array([[1.0], [0.5], [0.2], [0.7]])
+    reward = jnp.array([[1.0], [0.0], [2.0], [1.0]])
+    done = jnp.array([[False], [True], [False], [True]])
+    boot = jnp.array([[0.0], [gamma * 2.0], [0.0], [0.0]])
+    last_value = jnp.array([9.0])  # must not leak through the terminated last step
+    adv, ret = ppo.gae(value, reward, done, boot, last_value, gamma, lam)
+    d3 = 1.0 - 0.7
+    d2 = 2.0 + gamma * 0.7 - 0.2
+    d1 = 0.0 + gamma * 2.0 - 0.5
+    d0 = 1.0 + gamma * 0.5 - 1.0
+    expected = [d0 + gamma * lam * d1, d1, d2 + gamma * lam * d3, d3]
+    np.testing.assert_allclose(np.asarray(adv[:, 0]), expected, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(ret), np.asarray(adv + value), rtol=1e-6)
+
+
+def test_config_validation_and_presets():
+    assert ppo.make_config("paper").steps_per_update == 2048
+    assert ppo.make_config("fast").steps_per_update == 2048
+    p = ppo.make_config("paper")
+    assert (p.lr, p.gamma, p.gae_lambda, p.clip_eps, p.minibatch_size, p.update_epochs, p.ent_coef,
+            p.vf_coef, p.max_grad_norm, p.adam_eps) == (3e-4, 0.99, 0.95, 0.2, 64, 10, 0.01, 0.5, 0.5, 1e-5)
+    with pytest.raises(ValueError, match="unknown PPO keys"):
+        ppo.make_config("fast", learning_rate=1.0)
+    with pytest.raises(ValueError, match="multiple of minibatch_size"):
+        ppo.make_config("fast", minibatch_size=1000)
+    with pytest.raises(ValueError, match="unknown PPO preset"):
+        ppo.make_config("slow")
+
+
+SMALL = dict(total_steps=16 * 64 * 20, num_envs=16, num_steps=64, minibatch_size=256, update_epochs=4,
+             window=1024, lr=1e-3)
+
+
+def _corridor_env(ablation="mrbt"):
+    base = KeyCorridor(7)
+    return AutoReset(MRBTWrapper(base, corridor_spec(7), ablation))
+
+
+def test_short_training_learns_and_is_deterministic():
+    # RBT (no mask) so that the learner, not the mask, has to find the behaviour
+    env = _corridor_env("rbt")
+    cfg = ppo.make_config("fast", **SMALL)
+    trainer = ppo.make_trainer(cfg, env)
+    train = jax.jit(ppo.make_train(cfg, env))
+    rs, m = train(jax.random.key(0))
+    rs0 = trainer.init(jax.random.key(0))
+    ev = jax.jit(trainer.evaluate, static_argnums=(3, 4, 5))
+    random_sr = float(ev(rs0.params, jax.random.key(5), None, 512, 30, False)["success_rate"])
+    trained_sr = float(ev(rs.params, jax.random.key(5), None, 512, 30, False)["success_rate"])
+    sr = np.asarray(m["successes"]).sum(-1) / np.maximum(np.asarray(m["episodes"]).sum(-1), 1)
+    print(f"random {random_sr:.3f} trained {trained_sr:.3f} training curve {sr[::6].round(2)}")
+    assert random_sr < 0.15
+    assert trained_sr > 0.8
+    assert sr[-3:].mean() > sr[:3].mean() + 0.4
+    # same seed, same numbers
+    rs2, m2 = train(jax.random.key(0))
+    for k in m:
+        np.testing.assert_array_equal(np.asarray(m[k]), np.asarray(m2[k]))
+
+
+def test_chunked_run_equals_one_run_and_seeds_vmap():
+    env = _corridor_env("rbt")
+    cfg = ppo.make_config("fast", **{**SMALL, "total_steps": 16 * 64 * 4})
+    trainer = ppo.make_trainer(cfg, env)
+    run = jax.jit(trainer.run, static_argnums=2)
+    rs0 = trainer.init(jax.random.key(3))
+    full, m_full = run(rs0, None, 4)
+    half, m_a = run(rs0, None, 2)
+    half, m_b = run(half, None, 2)
+    for a, b in zip(jax.tree_util.tree_leaves(full), jax.tree_util.tree_leaves(half)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(np.concatenate([m_a["successes"], m_b["successes"]]), m_full["successes"])
+    # vmapped over seeds: seed i of the batch equals the single run with key i
+    keys = jax.random.split(jax.random.key(1), 2)
+    _, mv = jax.jit(jax.vmap(ppo.make_train(cfg, env)))(keys)
+    _, m1 = run(trainer.init(keys[1]), None, 4)
+    np.testing.assert_allclose(np.asarray(mv["v_loss"][1]), np.asarray(m1["v_loss"]), rtol=1e-5)
+    np.testing.assert_array_equal(np.asarray(mv["episodes"][1]), np.asarray(m1["episodes"]))
