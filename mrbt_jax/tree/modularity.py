@@ -64,3 +64,16 @@ def growth_table(ks=range(1, 11)) -> list[dict]:
                      "mrbt_rm_edges": m.rm_edges, "hrm_states": h.rm_states, "hrm_edges": h.rm_edges})
     return rows
 
+
+
+def growth_markdown(ks=range(1, 11)) -> str:
+    rows = growth_table(ks)
+    out = ["| k | MRBT behaviors | MRBT RM states | MRBT RM edges | HRM states | HRM edges |",
+           "|---:|---:|---:|---:|---:|---:|"]
+    out += [f"| {r['k']} | {r['mrbt_behaviors']} | {r['mrbt_rm_states']} | {r['mrbt_rm_edges']} | "
+            f"{r['hrm_states']} | {r['hrm_edges']} |" for r in rows]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(growth_markdown())
