@@ -6,3 +6,5 @@ try:  # Fetch task spaces register themselves once their module exists
     import envs.fetch  # noqa: F401
 except ImportError:  # pragma: no cover
     pass
+
+from envs.registry import make  # noqa: E402,F401

@@ -383,8 +383,10 @@ class _Checker:
                 return ir.Compare(BOOL, pos, op, a, b)
             dom = ta.domain if ta.kind == "enum" else tb.domain
             consts = ", ".join(v.upper() for v in self.schema.domain(dom).values)
-            self.err(node, f"cannot compare a {dom} value with {num.type}",
-                     f"use a {dom} constant ({consts}) or -1 for missing")
+            left = f"a {dom} value" if ta.kind == "enum" else str(ta)
+            right = f"a {dom} value" if tb.kind == "enum" else str(tb)
+            self.err(node, f"cannot compare {left} with {right}",
+                     f"a {dom} value compares with a {dom} constant ({consts}) or -1 for missing")
         return ir.Compare(BOOL, pos, op, a, b)
 
     def _join(self, a, b, node):

@@ -92,6 +92,22 @@ def test_a_failed_check_sends_the_debug_prompt_and_the_revision_is_kept():
     assert result.report()["refinement_rounds"] == 1
 
 
+def test_inconclusive_checks_explain_themselves_under_reject():
+    class TimesOut(PassingVerifier):
+        def check(self, spec, checks):
+            self.calls.append((spec, checks))
+            if spec["subtasks"][0]["completion"] == PSI1_WRONG and checks:
+                return Verification(False, (CheckOutcome("maximal_reward", None, "inconclusive", 60.0,
+                                                         detail="solver timeout after 60 s"),),
+                                    reject_inconclusive=True)
+            return super().check(spec, checks)
+
+    result, client, _ = run(good_script(psi1_first=PSI1_WRONG), TimesOut())
+    assert result.status == "verified"
+    debug = client.requests[2].last_user_message
+    assert "- maximal_reward: inconclusive" in debug and "(solver timeout after 60 s)" in debug
+
+
 def test_round_limit_stops_with_a_report_of_what_fails(tmp_path):
     script = good_script()[:1] + [completion_reply(PSI1_WRONG)] * 3
     verifier = RejectingVerifier()

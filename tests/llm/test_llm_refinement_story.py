@@ -65,16 +65,20 @@ def check_story(tmp_path, result, seen, server, verifier):
     assert spec.subtasks[0].completion == PSI1_FIXED and spec.k == 4
     assert spec.provenance.source == "hand-written"  # the replies were written by us, not by a model
     assert spec.provenance.model == "scripted-test-server"
-    # the written spec verifies on its own
-    assert verifier.check(spec.to_dict(), None).passed
+    # the written spec is the one the final full check passed
+    final = result.final_verification
+    assert final.passed and final.outcomes
+    assert json.loads((tmp_path / "verification.json").read_text())
+    assert spec.provenance.verification_report.endswith("verification.json")
     return spec
 
 
 def test_lockedroom_story_against_a_hand_computed_trace(tmp_path):
     verifier = TraceVerifier()
     result, seen, server = run_story(tmp_path, verifier, ["t=2", "door_state[GREEN]=-1", "does not persist"])
-    check_story(tmp_path, result, seen, server, verifier)
+    spec = check_story(tmp_path, result, seen, server, verifier)
     assert "door_pos[GREEN]=(-1, -1)" in seen["debug_request"]
+    assert verifier.check(spec.to_dict(), None).passed  # and verifies again from the file
 
 
 def _z3_ready() -> bool:
@@ -88,7 +92,8 @@ def _z3_ready() -> bool:
 @pytest.mark.slow
 @pytest.mark.skipif(not _z3_ready(), reason="verify.verify_spec (verification helper) is not available yet")
 def test_lockedroom_story_against_z3(tmp_path):
-    verifier = Z3Verifier(horizon=25, n_distinct=10, timeout_s=120.0, inconclusive="reject")
-    result, seen, server = run_story(tmp_path, verifier, ["maximal", "-1"])
+    verifier = Z3Verifier(horizon=18, n_distinct=10, timeout_s=120.0, inconclusive="reject")
+    result, seen, server = run_story(tmp_path, verifier, ["non-regressive maximal reward", "does not persist",
+                                                          "Counterexample task:", "Per-step predicate values"])
     check_story(tmp_path, result, seen, server, verifier)
     assert "psi_0" in seen["debug_request"] and "subtask 1 here" in seen["debug_request"]

@@ -132,10 +132,18 @@ class CorridorParams(struct.PyTreeNode):
 @dataclasses.dataclass(frozen=True)
 class KeyCorridor:
     length: int = 7
-    drop_prob: float = 0.0  # stochastic variant: the carried key falls with this probability
+    stochastic: bool = False  # the carried key falls with probability 0.05 per step
 
     def __post_init__(self):
         object.__setattr__(self, "task_space", corridor_space(self.length))
+
+    @property
+    def drop_prob(self) -> float:
+        return 0.05 if self.stochastic else 0.0
+
+    @property
+    def max_steps(self) -> int:
+        return self.default_params.max_steps
 
     @property
     def num_actions(self):

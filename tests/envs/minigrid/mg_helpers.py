@@ -176,6 +176,8 @@ def run_parity(env, make_farama, seeds, eps=(0.1, 0.3, 1.0), draws_fn=None):
     for i, (seed, f) in enumerate(zip(seeds, fars)):
         jx = {k: v[i] for k, v in out.items()}
         assert_same(f, jx, where=f"{env!r} seed {seed}")
+        # info["success"] (direct) is the task space's goal formula over the predicates
+        np.testing.assert_array_equal(jx["success"], jx["success_formula"])
         jxs.append(jx)
     return fars, jxs
 
@@ -188,6 +190,7 @@ def _replay_traced(env, state0, actions, draws):
         obs, state, r, term, trunc, info = env.step_with_draw(state, a, params, d)
         return state, {"image": obs["image"], "direction": obs["direction"], "agent_pos": state.agent_pos,
                        "carrying": state.carrying[:3], "reward": r, "terminated": term, "truncated": trunc,
-                       "dropped": info["key_dropped"], "success": info["success"]}
+                       "dropped": info["key_dropped"], "success": info["success"],
+                       "success_formula": env.success(state)}
 
     return jax.lax.scan(body, state0, (actions, draws))[1]

@@ -8,6 +8,9 @@ from minigrid.envs.doorkey import DoorKeyEnv
 from minigrid.envs.lockedroom import LockedRoomEnv
 
 from envs.minigrid.doorkey import DoorKey
+from envs.minigrid.dronesupplier import DroneSupplier
+from envs.minigrid.farama import StochasticKeyDrop
+from envs.minigrid.farama_dronesupplier import DroneSupplierEnv
 from envs.minigrid.lockedroom import LockedRoom
 from mg_helpers import run_parity
 
@@ -42,6 +45,48 @@ def test_lockedroom_step_parity():
     for f, j in zip(fars, jxs):
         k = len(f["action"])
         np.testing.assert_array_equal(j["success"][:k], f["terminated"])
+
+
+def test_dronesupplier_step_parity():
+    env = DroneSupplier()
+    fars, jxs = run_parity(env, DroneSupplierEnv, range(12))
+    cov = _coverage(fars)
+    assert cov["successes"] > 0 and cov["truncations"] > 0 and cov["pickups_held"] > 0, cov
+    for f, j in zip(fars, jxs):
+        k = len(f["action"])
+        np.testing.assert_array_equal(j["success"][:k], f["terminated"])
+
+
+def _uniform_draws(seed, horizon):
+    return np.random.default_rng(seed + 31337).random(horizon)
+
+
+@pytest.mark.parametrize("name", ["doorkey6", "lockedroom", "dronesupplier"])
+def test_stochastic_step_parity_with_injected_draws(name):
+    """Both implementations drop the carried object by the same rule given the same draws."""
+    if name == "doorkey6":
+        env, make, n = DoorKey(size=6, stochastic=True), lambda: DoorKeyEnv(size=6, max_steps=360), 30
+    elif name == "lockedroom":
+        env, make, n = LockedRoom(stochastic=True), LockedRoomEnv, 20
+    else:
+        env, make, n = DroneSupplier(stochastic=True), DroneSupplierEnv, 8
+    fars, _ = run_parity(env, lambda: StochasticKeyDrop(make()), range(n), eps=(0.1, 0.3), draws_fn=_uniform_draws)
+    assert sum(int(f["dropped"].sum()) for f in fars) > 0
+
+
+@pytest.mark.slow
+def test_dronesupplier_step_parity_sweep():
+    env = DroneSupplier()
+    for eps in (0.1, 0.5, 1.0):
+        run_parity(env, DroneSupplierEnv, range(1000, 1100), eps=eps)
+
+
+@pytest.mark.slow
+def test_stochastic_step_parity_sweep():
+    env = LockedRoom(stochastic=True)
+    run_parity(env, lambda: StochasticKeyDrop(LockedRoomEnv()), range(2000, 2200), draws_fn=_uniform_draws)
+    env = DroneSupplier(stochastic=True)
+    run_parity(env, lambda: StochasticKeyDrop(DroneSupplierEnv()), range(2000, 2060), draws_fn=_uniform_draws)
 
 
 @pytest.mark.slow

@@ -1,0 +1,81 @@
+"""Fetch PickAndPlace / PickAndPlace2 as pure-JAX environments on MuJoCo MJX (envs/base.py contract).
+
+The physics engine is the only thing this module adds to envs/fetch/core.py: the env state's
+`physics` is an mjx.Data, and one action runs N_SUBSTEPS `mjx.step`s. MJX is meant for
+accelerators; on a CPU it is about three orders of magnitude slower than MuJoCo's C engine, which
+envs/fetch/cengine.py drives with the same core for CPU tests.
+"""
+
+from __future__ import annotations
+
+import jax
+
+from envs.fetch import core as C
+from envs.fetch import model as M
+
+
+def mjx_substeps(mx, data, mocap_pos, ctrl):
+    """Hold the mocap targets and finger controls for N_SUBSTEPS MJX steps."""
+    from mujoco import mjx
+
+    data = data.replace(mocap_pos=mocap_pos.astype(data.mocap_pos.dtype), ctrl=ctrl.astype(data.ctrl.dtype))
+    return jax.lax.fori_loop(0, C.N_SUBSTEPS, lambda _, d: mjx.step(mx, d), data)
+
+
+class FetchEnv:
+    """One Fetch task space on MJX. Hashable by identity, so it can be closed over under jit."""
+
+    def __init__(self, name: str = "pickandplace", stochastic: bool = False):
+        from mujoco import mjx
+
+        self.core = C.core_for(name)
+        self.task_space = self.core.task_space
+        self.stochastic = bool(stochastic)
+        self.mj_model = M.load_model()
+        self.mjx_model = mjx.put_model(self.mj_model)
+        self._data0 = mjx.make_data(self.mjx_model)
+
+    def __repr__(self) -> str:
+        return f"FetchEnv({self.task_space.name!r}, stochastic={self.stochastic})"
+
+    @property
+    def default_params(self) -> C.FetchParams:
+        return C.FetchParams(max_steps=C.MAX_STEPS, open_prob=C.STOCHASTIC_OPEN_PROB if self.stochastic else 0.0)
+
+    @property
+    def num_actions(self) -> int:
+        return self.core.num_actions
+
+    def _make_physics(self, qpos, qvel):
+        d = self._data0
+        return d.replace(qpos=qpos.astype(d.qpos.dtype), qvel=qvel.astype(d.qvel.dtype))
+
+    def reset(self, key: jax.Array, params: C.FetchParams | None = None):
+        state = self.core.initial_state(key, self._make_physics)
+        cmd = self.core.initial_command(state)
+        d = state.physics
+        state = state.replace(physics=d.replace(mocap_pos=cmd.mocap_pos.astype(d.mocap_pos.dtype),
+                                                ctrl=cmd.ctrl.astype(d.ctrl.dtype)))
+        return self.core.observation(state), state
+
+    def step(self, key: jax.Array, state: C.FetchState, action: jax.Array, params: C.FetchParams | None = None):
+        params = self.default_params if params is None else params
+        cmd = self.core.command(key, state, action, params)
+        physics = mjx_substeps(self.mjx_model, state.physics, cmd.mocap_pos, cmd.ctrl)
+        state = self.core.advance(state, cmd, physics)
+        obs, reward, terminated, truncated, info = self.core.outputs(state, cmd, params)
+        return obs, state, reward, terminated, truncated, info
+
+    def predicates(self, state: C.FetchState) -> dict:
+        return self.core.predicates(state)
+
+    def task(self, state: C.FetchState) -> dict:
+        return self.core.task(state)
+
+
+def make(name: str, stochastic: bool = False) -> FetchEnv:
+    """`envs.make` entry point for pickandplace / pickandplace2."""
+    return FetchEnv(name, stochastic=stochastic)
+
+
+__all__ = ["FetchEnv", "make", "mjx_substeps"]

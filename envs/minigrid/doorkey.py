@@ -1,0 +1,70 @@
+"""DoorKey (minigrid's DoorKeyEnv): a wall with a locked yellow door splits the grid; the yellow
+key lies left of it, the goal is in the bottom-right corner.
+
+Generator (same distribution as minigrid's `_gen_grid`): split column uniform in [2, n-3]; agent
+uniform on the free cells left of the split with a uniform direction; door row uniform in
+[1, n-3]; key uniform on the free cells left of the split other than the agent's.
+Sizes 5..16 as minigrid's DoorKey-5x5 ... 16x16. Max steps 10 n^2 as minigrid, except size 16,
+which uses the paper's 500.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from envs.minigrid.constants import DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, WALL_CELL, YELLOW, cell
+from envs.minigrid.core import MiniGridState
+from envs.minigrid.env import MiniGridEnv
+from envs.minigrid.sampling import free_cells, rect_mask, sample_cell, set_cell, walled_grid
+from envs.minigrid.schema import ACTIONS, AT_GOAL, DOORKEY, minigrid_schema
+from mrbt_jax.schema import TaskSpace, get_task_space, register_task_space
+
+PAPER_MAX_STEPS_16 = 500
+
+
+def doorkey_task_space(size: int) -> TaskSpace:
+    """The task space of DoorKey-{size}x{size}: 'doorkey' for 16, 'doorkey-{n}x{n}' otherwise
+    (registered on first use)."""
+    if size == 16:
+        return DOORKEY
+    name = f"doorkey-{size}x{size}"
+    try:
+        return get_task_space(name)
+    except KeyError:
+        return register_task_space(TaskSpace(
+            name=name, template=DOORKEY.template, task_vars={}, schema=minigrid_schema(size),
+            actions=ACTIONS, goal=AT_GOAL,
+            description=f"MiniGrid-DoorKey-{size}x{size}: as doorkey on a {size}x{size} grid, "
+                        f"{10 * size * size} steps."))
+
+
+class DoorKey(MiniGridEnv):
+    def __init__(self, size: int = 16, stochastic: bool = False, max_steps: int | None = None):
+        if not isinstance(size, int) or not 5 <= size <= 16:
+            raise ValueError(f"DoorKey size must be an int in 5..16, got {size!r}")
+        self.size = self.width = self.height = size
+        self.task_space = doorkey_task_space(size)
+        self.max_steps = PAPER_MAX_STEPS_16 if size == 16 else 10 * size * size
+        self._base = walled_grid(size, size)
+        self._base[size - 2, size - 2] = GOAL_CELL
+        super().__init__(stochastic=stochastic, max_steps=max_steps)
+
+    def generate(self, key) -> MiniGridState:
+        n = self.size
+        k_split, k_agent, k_dir, k_door, k_key = jax.random.split(key, 5)
+        split = jax.random.randint(k_split, (), 2, n - 2)
+        xs = jnp.arange(n)[None, :]
+        grid = jnp.where((xs == split)[..., None], jnp.asarray(WALL_CELL), jnp.asarray(self._base))
+        left = rect_mask(n, n, 0, 0, split, n)
+        agent_pos = sample_cell(k_agent, free_cells(grid) & left)
+        agent_dir = jax.random.randint(k_dir, (), 0, 4)
+        door_y = jax.random.randint(k_door, (), 1, n - 2)
+        grid = set_cell(grid, jnp.stack([split, door_y]), cell(DOOR, YELLOW, LOCKED))
+        key_pos = sample_cell(k_key, free_cells(grid, agent_pos) & left)
+        grid = set_cell(grid, key_pos, cell(KEY, YELLOW))
+        task_vars = jnp.zeros((0,), jnp.int32)
+        return MiniGridState(grid=grid, agent_pos=agent_pos.astype(jnp.int32),
+                             agent_dir=agent_dir.astype(jnp.int32), carrying=jnp.asarray(EMPTY_CELL),
+                             step_count=jnp.int32(0), task_vars=task_vars,
+                             mission=self.codec.encode_vars(task_vars))

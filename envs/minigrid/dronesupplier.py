@@ -1,0 +1,61 @@
+"""DroneSupplier as a JAX env (reference: envs.minigrid.farama_dronesupplier.DroneSupplierEnv,
+whose docstring states the layout and reset distribution this generator reproduces)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.minigrid.constants import (
+    BOX, CLOSED, COLOR, CONTENT_COLOR, CONTENT_TYPE, DOOR, EMPTY_CELL, KEY, LOCKED, STATE, TYPE, WALL_CELL, cell,
+)
+from envs.minigrid.core import MiniGridState
+from envs.minigrid.dronesupplier_layout import load_layout
+from envs.minigrid.env import MiniGridEnv
+from envs.minigrid.sampling import free_cells, sample_cell, walled_grid
+from envs.minigrid.schema import DRONESUPPLIER
+
+
+class DroneSupplier(MiniGridEnv):
+    task_space = DRONESUPPLIER
+    boxes_pickable = False
+    success_rule = "mission_door"
+
+    def __init__(self, stochastic: bool = False, max_steps: int | None = None):
+        lay = self.layout = load_layout()
+        self.width = self.height = lay.size
+        self.max_steps = lay.max_steps
+        base = walled_grid(lay.size, lay.size)
+        for x, y in lay.obstacles:
+            base[y, x] = WALL_CELL
+        for (x, y), c in zip(lay.box_cells, lay.box_colors):
+            base[y, x] = cell(BOX, c)
+        self._base = base
+        self._boxes = np.array(lay.box_cells, np.int32)
+        self._box_colors = np.array(lay.box_colors, np.int32)
+        super().__init__(stochastic=stochastic, max_steps=max_steps)
+
+    def generate(self, key) -> MiniGridState:
+        lay = self.layout
+        n = len(lay.door_rects)
+        k_region, k_perm, k_doors = jax.random.split(key, 3)
+        region = jax.random.randint(k_region, (), 0, n)
+        colors = jax.random.permutation(k_perm, 6).astype(jnp.int32)  # door colour of each region
+        agent_pos = jnp.asarray(lay.agent_pos, jnp.int32)
+        grid = jnp.asarray(self._base)
+        free = free_cells(grid, agent_pos)
+        for i, (x0, y0, x1, y1) in enumerate(lay.door_rects):  # disjoint rectangles: order does not matter
+            # sample inside the (static) rectangle only, then shift to grid coordinates
+            local = sample_cell(jax.random.fold_in(k_doors, i), free[y0:y1, x0:x1])
+            pos = local + jnp.array([x0, y0], jnp.int32)
+            door = jnp.asarray(EMPTY_CELL).at[TYPE].set(DOOR).at[COLOR].set(colors[i].astype(jnp.uint8))
+            door = door.at[STATE].set(jnp.where(region == i, LOCKED, CLOSED).astype(jnp.uint8))
+            grid = grid.at[pos[1], pos[0]].set(door)
+        box = jnp.asarray(self._boxes)[region]
+        grid = grid.at[box[1], box[0], CONTENT_TYPE].set(jnp.uint8(KEY))
+        grid = grid.at[box[1], box[0], CONTENT_COLOR].set(colors[region].astype(jnp.uint8))
+        task_vars = jnp.stack([jnp.asarray(self._box_colors)[region], colors[region], colors[region]]).astype(jnp.int32)
+        return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=jnp.int32(lay.agent_dir),
+                             carrying=jnp.asarray(EMPTY_CELL), step_count=jnp.int32(0), task_vars=task_vars,
+                             mission=self.codec.encode_vars(task_vars))

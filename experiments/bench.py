@@ -1,0 +1,666 @@
+"""Throughput benchmark: ours against the paper's stack and the fastest JAX grid libraries.
+
+    python -m experiments.bench [suite=env|train|all] [device=cpu|gpu] [out=results/bench]
+        [min_log2=8] [max_log2=20] [log2_step=2] [log2s=8,13,16] [tasks=doorkey,lockedroom]
+        [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432]
+        [repeats=3] [autoreset=1] [budget_s=0] [python=1] [python_steps=3000]
+        [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
+        [train_budget_s=0]
+    python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png
+
+Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside lax.scan):
+- env, JAX workloads at 2^min_log2 .. 2^max_log2 parallel envs (or the explicit log2s list):
+  `ours` (envs.make(task), egocentric 7x7 obs), `ours+mrbt` (+ predicates, labelling and the
+  MRBT tick through MRBTWrapper, reward and action mask), `xminigrid`, `navix` (lazily imported,
+  skipped with a message when missing). Each rollout runs T = clamp(target_steps / n, 16, steps)
+  steps per call; the carry keeps each library's observation so nothing is dead-code eliminated.
+- env, Python workloads (python=1): the paper's stack, Farama minigrid stepped in Python with and
+  without the Python MRBT (one env, then gymnasium AsyncVectorEnv over one process per core).
+- train: full masked PPO (mrbt_jax.ppo, `fast` preset losses: 64 steps per env, 4 minibatches,
+  4 epochs) with MRBT on LockedRoom at 2^train_log2s envs, `train_updates` updates per call.
+
+Compile time (lower + compile) is reported apart from run time (best of `repeats` calls after a
+first call); XLA's memory analysis of each program and, where the backend reports it, the
+device's peak bytes in use so far. budget_s > 0 stops starting new JAX measurements once that
+many seconds have passed (the rest is listed as skipped); train_budget_s likewise for training.
+Writes bench.json, bench.md and (with matplotlib) bench.png into `out`.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import math
+import os
+import platform
+import sys
+import time
+import warnings
+from pathlib import Path
+
+WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
+TASKS = ("doorkey", "lockedroom")
+PYTHON_WORKLOADS = ("farama", "farama+mrbt", "farama-vec", "farama-vec+mrbt")
+
+OPTS = {
+    "suite": "all", "device": "cpu", "out": "results/bench", "min_log2": "8", "max_log2": "20",
+    "log2_step": "2", "log2s": "", "tasks": ",".join(TASKS), "workloads": ",".join(WORKLOADS),
+    "steps": "256", "target_steps": str(2**25), "min_steps": "16", "repeats": "3", "autoreset": "1",
+    "budget_s": "0", "python": "1", "python_steps": "3000", "vector_workers": "auto", "vector_steps": "400",
+    "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
+    "plot": "",
+}
+
+DOORKEY_K3 = {
+    "task_space": "doorkey",
+    "subtasks": [
+        {"name": "acquire key", "completion": "carrying_type == KEY or door_state[YELLOW_] == OPEN",
+         "proximity": "front_pos == key_pos[YELLOW_]",
+         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "pickup"]},
+        {"name": "open door", "completion": "door_state[YELLOW_] == OPEN or missing(door_state[YELLOW_])",
+         "proximity": "front_pos == door_pos[YELLOW_]",
+         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "toggle"]},
+        {"name": "reach goal", "completion": "agent_pos == goal_pos or missing(goal_pos)",
+         "proximity": "manhattan(agent_pos, goal_pos) <= 1 or missing(goal_pos)",
+         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "forward"]},
+    ],
+}
+_YELLOW = 4  # envs.minigrid.schema.COLORS.index("yellow")
+
+
+class BenchError(SystemExit):
+    pass
+
+
+# -- options ------------------------------------------------------------------------------------
+
+def parse_opts(argv):
+    opts = dict(OPTS)
+    for a in argv:
+        k, sep, v = a.partition("=")
+        if not sep or k not in opts:
+            raise BenchError(f"bad option {a!r}; valid: {', '.join(f'{k}=' for k in OPTS)}")
+        opts[k] = v
+    if opts["suite"] not in ("env", "train", "all"):
+        raise BenchError(f"suite={opts['suite']!r}; valid: env, train, all")
+    if opts["device"] not in ("cpu", "gpu"):
+        raise BenchError(f"device={opts['device']!r}; valid: cpu, gpu")
+    for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS)):
+        bad = [x for x in _list(opts[name]) if x not in valid]
+        if bad:
+            raise BenchError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
+    for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "repeats", "python_steps",
+              "vector_steps", "train_updates"):
+        try:
+            if int(opts[k]) < (0 if k == "min_log2" else 1):
+                raise ValueError
+        except ValueError:
+            raise BenchError(f"{k} must be a positive int, got {opts[k]!r}") from None
+    for k in ("budget_s", "train_budget_s"):
+        try:
+            float(opts[k])
+        except ValueError:
+            raise BenchError(f"{k} must be a number of seconds, got {opts[k]!r}") from None
+    return opts
+
+
+def _list(text):
+    return [x.strip() for x in str(text).split(",") if x.strip()]
+
+
+def batch_log2s(opts):
+    if opts["log2s"]:
+        return sorted({int(x) for x in _list(opts["log2s"])})
+    lo, hi, step = int(opts["min_log2"]), int(opts["max_log2"]), int(opts["log2_step"])
+    if lo > hi:
+        raise BenchError(f"min_log2={lo} > max_log2={hi}")
+    out = list(range(lo, hi + 1, step))
+    return out if out[-1] == hi else out + [hi]
+
+
+def rollout_steps(n, opts):
+    """Steps per call: about target_steps env steps, within [min_steps, steps]."""
+    return int(min(int(opts["steps"]), max(int(opts["min_steps"]), int(opts["target_steps"]) // n)))
+
+
+# -- our environments and specs -----------------------------------------------------------------
+
+def make_base_env(task):
+    import envs
+
+    make = getattr(envs, "make", None)
+    if make is None:
+        try:
+            from envs.registry import make
+        except ImportError:
+            make = None
+    if make is not None:
+        return make(task)
+    if task == "doorkey":  # until envs.registry lands
+        from envs.minigrid.doorkey import DoorKey
+
+        return DoorKey(16)
+    from envs.minigrid.lockedroom import LockedRoom
+
+    return LockedRoom()
+
+
+def spec_for(task):
+    """(spec, where it came from): experiments/specs/<task>.yaml, else the inline template spec."""
+    from mrbt_jax.spec import load_spec
+
+    path = Path(__file__).parent / "specs" / f"{task}.yaml"
+    if path.exists():
+        return load_spec(str(path)), str(path.relative_to(Path(__file__).parent.parent))
+    if task == "lockedroom":
+        from experiments.bench_tick import LOCKEDROOM_K4
+
+        return load_spec(LOCKEDROOM_K4), "inline LOCKEDROOM_K4 (experiments/bench_tick.py)"
+    data = json.loads(json.dumps(DOORKEY_K3).replace("YELLOW_", str(_YELLOW)))
+    return load_spec(data), "inline DOORKEY_K3 (experiments/bench.py)"
+
+
+def spec_mapping(spec):
+    return spec.to_dict()
+
+
+def make_ours(task, n, steps, mrbt, autoreset=True):
+    import jax
+
+    from experiments.baselines.jax_peers import Rollout, random_scan
+    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+
+    env = make_base_env(task)
+    meta = {"library": "mrbt-jax", "env_id": f"envs.make({task!r})", "observation": "egocentric 7x7x3 + mission"}
+    if mrbt:
+        spec, where = spec_for(task)
+        env = MRBTWrapper(env, spec, "mrbt")
+        meta.update(spec=where, k=spec.k, observation=meta["observation"] + " + action_mask")
+    if autoreset:
+        env = AutoReset(env)
+    meta["autoreset"] = "AutoReset" if autoreset else "off"
+    params = env.default_params
+
+    def init(key):
+        obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, n), params)
+        return obs, state
+
+    def step_all(carry, actions, key):
+        _, state = carry
+        obs, state, reward, _, _, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+            jax.random.split(key, n), state, actions, params)
+        return (obs, state), reward
+
+    return Rollout(init, random_scan(step_all, env.num_actions, n, steps), meta)
+
+
+def make_rollout(workload, task, n, steps, autoreset):
+    from experiments.baselines import jax_peers
+
+    if workload == "ours":
+        return make_ours(task, n, steps, mrbt=False, autoreset=autoreset)
+    if workload == "ours+mrbt":
+        return make_ours(task, n, steps, mrbt=True, autoreset=autoreset)
+    if workload == "xminigrid":
+        return jax_peers.make_xminigrid(task, n, steps, autoreset)
+    return jax_peers.make_navix(task, n, steps, autoreset)
+
+
+# -- measurement --------------------------------------------------------------------------------
+
+def _is_oom(e):
+    text = str(e)
+    return "RESOURCE_EXHAUSTED" in text or "out of memory" in text.lower() or isinstance(e, MemoryError)
+
+
+def device_peak_bytes():
+    import jax
+
+    try:
+        stats = jax.devices()[0].memory_stats()
+    except Exception:  # noqa: BLE001 - backends without stats raise or return None
+        return None
+    if not stats:
+        return None
+    return stats.get("peak_bytes_in_use")
+
+
+def program_bytes(compiled):
+    """XLA's static memory analysis of a compiled program (arguments, outputs, temporaries)."""
+    try:
+        m = compiled.memory_analysis()
+    except Exception:  # noqa: BLE001
+        return None
+    if m is None:
+        return None
+    return {k: int(getattr(m, f"{k}_size_in_bytes")) for k in ("argument", "output", "temp", "alias")
+            if hasattr(m, f"{k}_size_in_bytes")}
+
+
+def time_call(compiled, carry, key, repeats):
+    import jax
+
+    t0 = time.perf_counter()
+    carry, checksum = compiled(carry, key)
+    jax.block_until_ready(checksum)
+    first = time.perf_counter() - t0
+    times = []
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        carry, checksum = compiled(carry, jax.random.fold_in(key, i + 1))
+        jax.block_until_ready((carry, checksum))
+        times.append(time.perf_counter() - t0)
+    return carry, first, times, float(checksum)
+
+
+def measure_rollout(rollout, n, steps, repeats):
+    """Compile init and run separately, then time `repeats` calls of run. Returns a row dict."""
+    import jax
+
+    key = jax.random.PRNGKey(0)
+    t0 = time.perf_counter()
+    init = jax.jit(rollout.init).lower(key).compile()
+    init_compile_s = time.perf_counter() - t0
+    carry = init(key)
+    jax.block_until_ready(carry)
+    run = jax.jit(rollout.run, donate_argnums=0)
+    t0 = time.perf_counter()
+    compiled = run.lower(carry, key).compile()
+    compile_s = time.perf_counter() - t0
+    carry, first_s, times, checksum = time_call(compiled, carry, jax.random.PRNGKey(1), repeats)
+    del carry
+    run_s = min(times)
+    return {"envs": n, "steps": steps, "compile_s": compile_s, "init_compile_s": init_compile_s,
+            "first_call_s": first_s, "run_s": run_s, "run_s_all": times, "steps_per_s": n * steps / run_s,
+            "reward_sum": checksum,
+            "program_bytes": program_bytes(compiled), "device_peak_bytes": device_peak_bytes()}
+
+
+class Clock:
+    def __init__(self, budget_s):
+        self.t0, self.budget = time.perf_counter(), float(budget_s)
+
+    def over(self):
+        return self.budget > 0 and time.perf_counter() - self.t0 > self.budget
+
+
+def env_suite(opts, log, checkpoint=lambda rows: None):
+    rows, notes = [], []
+    tasks, workloads = _list(opts["tasks"]), _list(opts["workloads"])
+    autoreset = opts["autoreset"] not in ("0", "false", "False")
+    repeats = int(opts["repeats"])
+    clock = Clock(opts["budget_s"])
+    dead: dict[tuple, str] = {}  # (workload, task) -> why no larger batch is tried
+    metas = {}
+    for log2 in batch_log2s(opts):  # sizes outside, so a budget cut drops the largest for all
+        n = 2**log2
+        steps = rollout_steps(n, opts)
+        for task in tasks:
+            for w in workloads:
+                base = {"suite": "env", "workload": w, "task": task, "envs": n, "steps": steps}
+                if (w, task) in dead:
+                    rows.append({**base, "status": "skipped", "why": dead[(w, task)]})
+                    continue
+                if clock.over():
+                    rows.append({**base, "status": "skipped", "why": f"budget_s={opts['budget_s']} used up"})
+                    continue
+                try:
+                    rollout = make_rollout(w, task, n, steps, autoreset)
+                    metas[(w, task)] = rollout.meta
+                    row = {**base, **measure_rollout(rollout, n, steps, repeats), "status": "ok"}
+                except ImportError as e:  # a peer library that is not installed
+                    dead[(w, task)] = str(e)
+                    notes.append(str(e))
+                    log(f"  {w} {task}: {e}")
+                    rows.append({**base, "status": "missing", "why": str(e)})
+                    continue
+                except Exception as e:  # noqa: BLE001 - one broken workload must not lose the run
+                    oom = _is_oom(e)
+                    why = f"{type(e).__name__}: {str(e).splitlines()[0][:300] if str(e) else ''}"
+                    dead[(w, task)] = f"out of memory at 2^{log2} envs" if oom else f"failed at 2^{log2} envs ({why})"
+                    rows.append({**base, "status": "oom" if oom else "error", "why": why})
+                    log(f"  {w} {task} 2^{log2}: {'out of memory' if oom else 'ERROR ' + why}")
+                    checkpoint(rows)
+                    gc.collect()
+                    continue
+                rows.append(row)
+                checkpoint(rows)
+                log(f"  {task:10s} {w:10s} 2^{log2:<2d} T={steps:<4d} {row['steps_per_s']:11.4g} steps/s"
+                    f"  compile {row['compile_s']:6.2f} s  run {row['run_s']:.3f} s")
+                gc.collect()
+    meta = {f"{w}/{t}": m for (w, t), m in metas.items()}
+    return rows, sorted(set(notes)), meta
+
+
+def python_suite(opts, log):
+    from experiments.baselines import farama
+
+    rows, notes = [], []
+    tasks, steps = _list(opts["tasks"]), int(opts["python_steps"])
+    workers = farama.default_workers() if opts["vector_workers"] == "auto" else int(opts["vector_workers"])
+    try:
+        _, placed = farama.load_minigrid()
+    except ImportError as e:
+        msg = f"Farama minigrid skipped: {e}"
+        log("  " + msg)
+        return [], [msg], {}
+    if placed:
+        notes.append(f"Farama minigrid imported with placeholder modules for {', '.join(placed)} (renderer only)")
+    for task in tasks:
+        spec, where = spec_for(task)
+        data = spec_mapping(spec)
+        for w in PYTHON_WORKLOADS:
+            with_mrbt = w.endswith("+mrbt")
+            try:
+                if w.startswith("farama-vec"):
+                    r = farama.run_vector(task, workers, int(opts["vector_steps"]), data if with_mrbt else None)
+                else:
+                    r = farama.run_single(task, steps, data if with_mrbt else None)
+            except Exception as e:  # noqa: BLE001
+                why = f"{type(e).__name__}: {e}"
+                rows.append({"suite": "python", "workload": w, "task": task, "status": "error", "why": why,
+                             "envs": workers if "vec" in w else 1, "steps": 0, "steps_per_s": None})
+                log(f"  {task:10s} {w:16s} ERROR {why}")
+                continue
+            row = {"suite": "python", "workload": w, "task": task, "status": "ok",
+                   "envs": r.get("num_envs", 1), **r, "spec": where if with_mrbt else None}
+            rows.append(row)
+            log(f"  {task:10s} {w:16s} envs={row['envs']:<3d} {row['steps_per_s']:11.4g} steps/s")
+    meta = {"farama_ids": dict(farama.FARAMA_IDS), "vector_workers": workers, "minigrid": _dist_version("minigrid"),
+            "gymnasium": _dist_version("gymnasium")}
+    return rows, notes, meta
+
+
+def train_suite(opts, log, checkpoint=lambda rows: None):
+    import jax
+
+    from mrbt_jax import ppo
+    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+
+    task = opts["train_task"]
+    spec, where = spec_for(task)
+    env = AutoReset(MRBTWrapper(make_base_env(task), spec, "mrbt"))
+    params = env.default_params
+    updates = int(opts["train_updates"])
+    clock = Clock(opts["train_budget_s"])
+    rows = []
+    for log2 in sorted({int(x) for x in _list(opts["train_log2s"])}):
+        n = 2**log2
+        base = {"suite": "train", "workload": "ppo+mrbt", "task": task, "envs": n}
+        if clock.over():
+            rows.append({**base, "status": "skipped", "why": f"train_budget_s={opts['train_budget_s']} used up"})
+            continue
+        num_steps = ppo.PRESETS["fast"]["num_steps"]
+        per_update = n * num_steps
+        cfg = ppo.make_config("fast", total_steps=per_update * updates, num_envs=n,
+                              minibatch_size=per_update // ppo.PRESETS["fast"]["update_epochs"], window=per_update)
+        try:
+            trainer = ppo.make_trainer(cfg, env)
+            key = jax.random.PRNGKey(0)
+            t0 = time.perf_counter()
+            init = jax.jit(trainer.init).lower(key, params).compile()
+            init_compile_s = time.perf_counter() - t0
+            rs = init(key, params)
+            run = jax.jit(lambda r, p: trainer.run(r, p, updates), donate_argnums=0)
+            t0 = time.perf_counter()
+            compiled = run.lower(rs, params).compile()
+            compile_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            rs, metrics = compiled(rs, params)
+            jax.block_until_ready(metrics)
+            first_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            rs, metrics = compiled(rs, params)
+            jax.block_until_ready((rs, metrics))
+            run_s = time.perf_counter() - t0
+            episodes = int(metrics["episodes"].sum())
+            success = int(metrics["successes"].sum())
+            del rs
+        except Exception as e:  # noqa: BLE001 - keep what was measured
+            oom = _is_oom(e)
+            why = f"{type(e).__name__}: {str(e).splitlines()[0][:300] if str(e) else ''}"
+            rows.append({**base, "status": "oom" if oom else "error", "why": why})
+            log(f"  ppo 2^{log2}: {'out of memory' if oom else 'ERROR ' + why}")
+            checkpoint(rows)
+            break
+        steps = updates * per_update
+        row = {**base, "status": "ok", "num_steps": num_steps, "minibatch_size": cfg.minibatch_size,
+               "update_epochs": cfg.update_epochs, "updates": updates, "steps": steps, "compile_s": compile_s,
+               "init_compile_s": init_compile_s, "first_call_s": first_s, "run_s": run_s,
+               "steps_per_s": steps / run_s, "episodes_in_timed_call": episodes, "successes_in_timed_call": success,
+               "program_bytes": program_bytes(compiled), "device_peak_bytes": device_peak_bytes(), "spec": where}
+        rows.append(row)
+        checkpoint(rows)
+        log(f"  ppo+mrbt {task} envs=2^{log2:<2d} {row['steps_per_s']:11.4g} env steps/s  compile {compile_s:6.2f} s"
+            f"  run {run_s:.2f} s ({updates} updates)")
+        gc.collect()
+    return rows, [], {"preset": "fast (num_envs, minibatch_size = 1/4 of a rollout, window overridden)"}
+
+
+# -- reports ------------------------------------------------------------------------------------
+
+def _dist_version(name):
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return None
+
+
+def _fmt(x, digits=3):
+    return "-" if x is None else f"{x:.{digits}g}"
+
+
+def _program_total(b):
+    if not b:
+        return None
+    return b.get("argument", 0) + b.get("output", 0) + b.get("temp", 0) - b.get("alias", 0)
+
+
+def _mib(b):
+    return "-" if b is None else f"{b / 2**20:.0f}"
+
+
+def render_markdown(result) -> str:
+    meta, rows = result["meta"], result["rows"]
+    md = [f"# Throughput benchmark ({meta['device_kind']}, jax {meta['jax']}, Python {meta['python']})", "",
+          f"Command: `{meta['command']}`  ", f"Date: {meta['date']}; autoreset: {meta['autoreset']}; "
+          f"random uniform actions; steps/s = envs x T / best run time.", ""]
+    env_rows = [r for r in rows if r["suite"] == "env"]
+    for task in sorted({r["task"] for r in env_rows}):
+        rs = [r for r in env_rows if r["task"] == task]
+        sizes = sorted({r["envs"] for r in rs})
+        workloads = [w for w in WORKLOADS if any(r["workload"] == w for r in rs)]
+        cell = {(r["workload"], r["envs"]): r for r in rs}
+
+        def show(r, key, f=_fmt):
+            if r is None:
+                return ""
+            return f(r.get(key)) if r["status"] == "ok" else r["status"]
+
+        head = ["| workload | " + " | ".join(f"2^{int(math.log2(s))}" for s in sizes) + " |",
+                "|---|" + "---:|" * len(sizes)]
+        md += [f"## {task}: env steps/s", "", *head]
+        md += [f"| {w} | " + " | ".join(show(cell.get((w, s)), "steps_per_s") for s in sizes) + " |" for w in workloads]
+        def compile_cell(r):
+            return f"{r['compile_s']:.1f} / {r['steps']}" if r is not None and r["status"] == "ok" else show(r, "x")
+
+        md += ["", "Compile time (s) / steps per call T:", "", *head]
+        md += [f"| {w} | " + " | ".join(compile_cell(cell.get((w, s))) for s in sizes) + " |" for w in workloads]
+        md += ["", "XLA program memory, arguments + outputs + temporaries (MiB):", "", *head]
+
+        def prog(r):
+            if r is None or r["status"] != "ok" or not r.get("program_bytes"):
+                return show(r, "x") if r is not None and r["status"] != "ok" else "-"
+            return _mib(_program_total(r["program_bytes"]))
+
+        md += [f"| {w} | " + " | ".join(prog(cell.get((w, s))) for s in sizes) + " |" for w in workloads]
+        peaks = [r.get("device_peak_bytes") for r in rs if r["status"] == "ok" and r.get("device_peak_bytes")]
+        if peaks:
+            md += ["", f"Device peak bytes in use (whole process, so far) at the end: {_mib(max(peaks))} MiB."]
+        ratios = []
+        for s in sizes:
+            ours = cell.get(("ours+mrbt", s))
+            peers = [cell.get((p, s)) for p in ("xminigrid", "navix")]
+            peers = [p for p in peers if p is not None and p["status"] == "ok"]
+            if ours is not None and ours["status"] == "ok" and peers:
+                best = max(peers, key=lambda p: p["steps_per_s"])
+                ratio = ours["steps_per_s"] / best["steps_per_s"]
+                ratios.append(f"2^{int(math.log2(s))}: {ratio:.2f}x ({best['workload']})")
+        if ratios:
+            md += ["", "ours+mrbt / fastest peer at the same batch: " + "; ".join(ratios) + "."]
+        md.append("")
+    py_rows = [r for r in rows if r["suite"] == "python"]
+    if py_rows:
+        md += ["## The paper's stack: Farama minigrid in Python", "",
+               "| task | workload | envs (processes) | steps/s | steps timed |", "|---|---|---:|---:|---:|"]
+        md += [f"| {r['task']} | {r['workload']} | {r['envs']} | "
+               f"{_fmt(r['steps_per_s']) if r['status'] == 'ok' else r['status']} | {r['steps']} |" for r in py_rows]
+        for task in sorted({r["task"] for r in py_rows}):
+            paper = [r for r in py_rows if r["task"] == task and r["workload"] == "farama+mrbt"]
+            ours = [r for r in env_rows if r["task"] == task and r["workload"] == "ours+mrbt" and r["status"] == "ok"]
+            if paper and ours:
+                best = max(ours, key=lambda r: r["steps_per_s"])
+                md.append(f"\n{task}: best ours+mrbt ({_fmt(best['steps_per_s'])} steps/s at {best['envs']} envs) = "
+                          f"{best['steps_per_s'] / paper[0]['steps_per_s']:.3g}x one Farama env + Python MRBT.")
+        md.append("")
+    tr = [r for r in rows if r["suite"] == "train"]
+    if tr:
+        md += ["## Full PPO training with MRBT", "",
+               "| task | envs | updates/call | env steps/s | compile (s) | run (s) | program MiB |",
+               "|---|---:|---:|---:|---:|---:|---:|"]
+        for r in tr:
+            if r["status"] != "ok":
+                md.append(f"| {r['task']} | {r['envs']} | | {r['status']} | | | |")
+                continue
+            tot = _program_total(r.get("program_bytes"))
+            md.append(f"| {r['task']} | {r['envs']} | {r['updates']} | {_fmt(r['steps_per_s'])} | "
+                      f"{r['compile_s']:.1f} | {r['run_s']:.2f} | {_mib(tot)} |")
+        md.append("")
+    if result.get("notes"):
+        md += ["## Notes", ""] + [f"- {n}" for n in result["notes"]] + [""]
+    return "\n".join(md)
+
+
+def render_plot(result, path) -> str | None:
+    """bench.png: steps/s against envs, one panel per task. Returns a note if it cannot."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return ("matplotlib is not installed: no bench.png; redraw it elsewhere with "
+                f"`python -m experiments.bench plot={path.parent / 'bench.json'}`")
+    env_rows = [r for r in result["rows"] if r["suite"] == "env" and r["status"] == "ok"]
+    py_rows = [r for r in result["rows"] if r["suite"] == "python"]
+    tr_rows = [r for r in result["rows"] if r["suite"] == "train" and r["status"] == "ok"]
+    tasks = sorted({r["task"] for r in env_rows} | {r["task"] for r in py_rows} | {r["task"] for r in tr_rows})
+    if not tasks:
+        return "nothing to plot"
+    fig, axes = plt.subplots(1, len(tasks), figsize=(6.5 * len(tasks), 4.8), squeeze=False)
+    styles = {"ours": "o-", "ours+mrbt": "s-", "xminigrid": "^--", "navix": "v--"}
+    for ax, task in zip(axes[0], tasks):
+        for w in WORKLOADS:
+            rs = sorted((r for r in env_rows if r["task"] == task and r["workload"] == w), key=lambda r: r["envs"])
+            if rs:
+                ax.plot([r["envs"] for r in rs], [r["steps_per_s"] for r in rs], styles[w], label=w)
+        for r in py_rows:
+            if r["task"] == task and r["workload"].endswith("+mrbt") and r["status"] == "ok":
+                ax.axhline(r["steps_per_s"], ls=":", lw=1, color="grey" if "vec" in r["workload"] else "black")
+                ax.annotate(f"{r['workload']} ({r['envs']})", (1, r["steps_per_s"]), xycoords=("axes fraction", "data"),
+                            ha="right", va="bottom", fontsize=7)
+        rs = sorted((r for r in tr_rows if r["task"] == task), key=lambda r: r["envs"])
+        if rs:
+            ax.plot([r["envs"] for r in rs], [r["steps_per_s"] for r in rs], "D-", color="purple",
+                    label="PPO+MRBT (train)")
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.set_xlabel("parallel environments")
+        ax.set_ylabel("env steps / s")
+        ax.set_title(f"{task} ({result['meta']['device_kind']})")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return None
+
+
+def write_reports(result, out: Path, log):
+    out.mkdir(parents=True, exist_ok=True)
+    note = render_plot(result, out / "bench.png")
+    if note and note not in result["notes"]:
+        result["notes"].append(note)
+    (out / "bench.json").write_text(json.dumps(result, indent=2, default=str))
+    (out / "bench.md").write_text(render_markdown(result))
+    log(f"wrote {out / 'bench.json'}, {out / 'bench.md'}" + ("" if note else f", {out / 'bench.png'}"))
+
+
+# -- main ---------------------------------------------------------------------------------------
+
+def main(argv=None, log=print):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    opts = parse_opts(argv)
+    if opts["plot"]:
+        path = Path(opts["plot"])
+        result = json.loads(path.read_text())
+        write_reports(result, path.parent, log)
+        return result
+    if opts["device"] == "cpu":
+        os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    import jax
+
+    if opts["device"] == "cpu":
+        jax.config.update("jax_platforms", "cpu")
+    dev = jax.devices()[0]
+    if opts["device"] == "gpu" and dev.platform != "gpu":
+        raise BenchError(f"device=gpu but JAX's first device is {dev} (platform {dev.platform})")
+    warnings.filterwarnings("ignore", message=".*donated buffers were not usable.*")
+    warnings.filterwarnings("ignore", message=".*Some donated buffers were not usable.*")
+    t_start = time.perf_counter()
+    meta = {"device": str(dev), "device_kind": getattr(dev, "device_kind", dev.platform), "platform": dev.platform,
+            "jax": jax.__version__, "python": platform.python_version(), "cpu_count": os.cpu_count(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+            "command": "python -m experiments.bench " + " ".join(argv), "options": opts,
+            "autoreset": opts["autoreset"] not in ("0", "false", "False")}
+    result = {"meta": meta, "rows": [], "notes": []}
+    out = Path(opts["out"])
+    out.mkdir(parents=True, exist_ok=True)
+
+    def checkpointer(done_rows):
+        # partial results survive a timeout: bench.partial.json after every measurement
+        def write(rows):
+            snap = {**result, "rows": done_rows + rows}
+            (out / "bench.partial.json").write_text(json.dumps(snap, indent=2, default=str))
+        return write
+
+    if opts["suite"] in ("env", "all"):
+        if opts["python"] not in ("0", "false", "False"):
+            log("paper's stack (Farama minigrid in Python):")
+            rows, notes, m = python_suite(opts, log)
+            result["rows"] += rows
+            result["notes"] += notes
+            meta["python_suite"] = m
+        log("JAX env rollouts:")
+        rows, notes, m = env_suite(opts, log, checkpointer(list(result["rows"])))
+        result["rows"] += rows
+        result["notes"] += notes
+        meta["workloads"] = m
+    if opts["suite"] in ("train", "all"):
+        log("PPO training:")
+        rows, notes, m = train_suite(opts, log, checkpointer(list(result["rows"])))
+        result["rows"] += rows
+        result["notes"] += notes
+        meta["train"] = m
+    meta["placeholders"] = __import__("experiments.baselines.placeholders", fromlist=["x"]).placeholders_in_use()
+    meta["total_s"] = time.perf_counter() - t_start
+    write_reports(result, out, log)
+    (out / "bench.partial.json").unlink(missing_ok=True)
+    log(f"total {meta['total_s']:.0f} s")
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,161 @@
+"""Experiment configs: defaults, YAML files under experiments/configs/, `key=value` overrides.
+
+    cfg = resolve_config(["config=lockedroom", "ablation=all", "ppo.lr=1e-3"])
+
+A value is parsed as YAML (`1e-3`, `true`, `null`, `[a, b]`); dotted keys reach into the nested
+tables `ppo.` (fields of mrbt_jax.ppo.PPOConfig) and `env_kwargs.` (keyword arguments of
+envs.make). Unknown keys are errors that list the valid ones.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+SPEC_DIR = Path(__file__).parent / "specs"
+
+DEFAULTS: dict[str, Any] = {
+    "config": None,  # name of a file in experiments/configs (or a path); set by the CLI
+    "env": None,  # envs.make name: doorkey | lockedroom | dronesupplier | pickandplace | pickandplace2
+    "stochastic": False,
+    "env_kwargs": {},  # extra keyword arguments of envs.make (e.g. size=6 for doorkey)
+    "spec": None,  # MRBT spec file; default experiments/specs/<task space>.yaml
+    "ablation": "mrbt",  # task | procedure | rbt | mrbt | all
+    "total_steps": 2_000_000,  # env steps per run (per seed and ablation)
+    "seeds": "auto",  # number of seeds; auto: gpu_seeds on an accelerator, cpu_seeds on the CPU
+    "gpu_seeds": 4,
+    "cpu_seeds": 2,
+    "seed": 0,  # seed i of a run uses PRNG key seed + i (the same for every ablation)
+    "preset": "fast",  # PPO preset: paper | fast
+    "ppo": {},  # overrides of PPOConfig fields
+    "eval_episodes": 100,  # final evaluation episodes per run
+    "eval_greedy": False,  # evaluate with argmax actions instead of sampling
+    "checkpoints": 16,  # about this many checkpoints (and progress updates) per run
+    "out": "results",  # parent folder of run folders
+    "name": None,  # run folder name; default <config>-<ablation>-<timestamp>
+    "resume": None,  # path of a run folder to continue from its last checkpoint
+    "progress": True,  # show the progress bar
+}
+
+ABLATION_CHOICES = ("task", "procedure", "rbt", "mrbt", "all")
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def _ppo_fields() -> list[str]:
+    from mrbt_jax.ppo import PPOConfig
+
+    return [f.name for f in dataclasses.fields(PPOConfig) if f.name != "total_steps"]
+
+
+def valid_keys() -> list[str]:
+    keys = [k for k in DEFAULTS if k not in ("ppo", "env_kwargs")]
+    return keys + [f"ppo.{f}" for f in _ppo_fields()] + ["env_kwargs.<name>"]
+
+
+def _parse_value(text: str):
+    try:
+        return yaml.safe_load(text) if text != "" else ""
+    except yaml.YAMLError:
+        return text
+
+
+def _set(cfg: dict, key: str, value, origin: str):
+    parts = key.split(".")
+    if parts[0] not in DEFAULTS:
+        raise ConfigError(f"{origin}: unknown key {key!r}; valid keys: {', '.join(valid_keys())}")
+    if len(parts) == 1:
+        if parts[0] in ("ppo", "env_kwargs"):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{origin}: {key} must be a mapping")
+            for k, v in value.items():
+                _set(cfg, f"{key}.{k}", v, origin)
+            return
+        cfg[key] = value
+        return
+    if len(parts) != 2 or parts[0] not in ("ppo", "env_kwargs"):
+        raise ConfigError(f"{origin}: unknown key {key!r}; valid keys: {', '.join(valid_keys())}")
+    if parts[0] == "ppo" and parts[1] not in _ppo_fields():
+        hint = " (set total_steps at the top level)" if parts[1] == "total_steps" else ""
+        raise ConfigError(f"{origin}: unknown key {key!r}{hint}; valid keys: {', '.join(valid_keys())}")
+    cfg[parts[0]][parts[1]] = value
+
+
+def load_config_file(name_or_path: str) -> dict:
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = CONFIG_DIR / f"{name_or_path}.yaml"
+    if not path.exists():
+        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+        raise ConfigError(f"no config {name_or_path!r} ({path}); known configs: {', '.join(known)}")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a config file must be a mapping")
+    return data
+
+
+def parse_overrides(argv: list[str]) -> list[tuple[str, Any]]:
+    out = []
+    for arg in argv:
+        if "=" not in arg:
+            raise ConfigError(f"argument {arg!r} is not key=value; valid keys: {', '.join(valid_keys())}")
+        k, v = arg.split("=", 1)
+        out.append((k.strip(), _parse_value(v)))
+    return out
+
+
+def resolve_config(argv: list[str]) -> dict:
+    """Defaults <- config file (config=...) <- command-line overrides, validated."""
+    cfg = copy.deepcopy(DEFAULTS)
+    overrides = parse_overrides(argv)
+    keys = [k for k, _ in overrides]
+    if "config" in keys:
+        name = dict(overrides)["config"]
+        cfg["config"] = str(name)
+        for k, v in load_config_file(str(name)).items():
+            if k == "config":
+                raise ConfigError(f"config file {name}: may not set 'config'")
+            _set(cfg, k, v, f"config file {name}")
+    for k, v in overrides:
+        if k != "config":
+            _set(cfg, k, v, "command line")
+    return validate(cfg)
+
+
+def validate(cfg: dict) -> dict:
+    if cfg["resume"] is not None:
+        return cfg
+    if not cfg["env"]:
+        raise ConfigError("no environment: pass config=<name> (one of "
+                          f"{', '.join(sorted(p.stem for p in CONFIG_DIR.glob('*.yaml')))}) or env=<name>")
+    if cfg["ablation"] not in ABLATION_CHOICES:
+        raise ConfigError(f"ablation={cfg['ablation']!r}; valid: {', '.join(ABLATION_CHOICES)}")
+    if cfg["seeds"] != "auto" and (not isinstance(cfg["seeds"], int) or cfg["seeds"] < 1):
+        raise ConfigError(f"seeds must be a positive int or 'auto', got {cfg['seeds']!r}")
+    for k in ("total_steps", "gpu_seeds", "cpu_seeds", "eval_episodes", "checkpoints"):
+        if not isinstance(cfg[k], int) or isinstance(cfg[k], bool) or cfg[k] < 1:
+            raise ConfigError(f"{k} must be a positive int, got {cfg[k]!r}")
+    if not isinstance(cfg["seed"], int):
+        raise ConfigError(f"seed must be an int, got {cfg['seed']!r}")
+    from mrbt_jax.ppo import PRESETS, make_config
+
+    if cfg["preset"] not in PRESETS:
+        raise ConfigError(f"preset={cfg['preset']!r}; valid: {', '.join(PRESETS)}")
+    try:
+        make_config(cfg["preset"], total_steps=cfg["total_steps"], **cfg["ppo"])
+    except (ValueError, TypeError) as e:
+        raise ConfigError(str(e)) from None
+    return cfg
+
+
+def ppo_config(cfg: dict):
+    from mrbt_jax.ppo import make_config
+
+    return make_config(cfg["preset"], total_steps=cfg["total_steps"], **cfg["ppo"])

@@ -1,0 +1,91 @@
+"""Success-rate curves from metrics.csv: mean and std over seeds, one line per ablation.
+
+    python -m experiments.plots run=results/<folder> [smooth=10] [out=success.png]
+
+The success rate of a window is successes / episodes ended in it (REFERENCE.md); windows with no
+ended episode are skipped per seed, and `smooth` averages that many windows (pooled counts) so
+the curve reads like the paper's figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+COLORS = {"task": "tab:grey", "procedure": "tab:orange", "rbt": "tab:blue", "mrbt": "tab:green"}
+ORDER = ("task", "procedure", "rbt", "mrbt")
+
+
+def load_curves(csv_path: Path, smooth: int = 10):
+    """-> {ablation: (env_steps[n], success[seeds, n])} with pooled smoothing over windows."""
+    counts: dict = defaultdict(lambda: defaultdict(dict))
+    with open(csv_path) as f:
+        for row in csv.DictReader(f):
+            counts[row["ablation"]][int(row["seed"])][int(row["window"])] = (
+                int(row["env_steps"]), int(row["episodes"]), int(row["successes"]))
+    curves = {}
+    for ablation, seeds in counts.items():
+        windows = sorted(next(iter(seeds.values())))
+        steps = np.array([next(iter(seeds.values()))[w][0] for w in windows])
+        rates = []
+        for s in sorted(seeds):
+            ep = np.array([seeds[s][w][1] for w in windows], float)
+            su = np.array([seeds[s][w][2] for w in windows], float)
+            k = max(1, smooth)
+            ep_s = np.convolve(ep, np.ones(k), "full")[: len(ep)]
+            su_s = np.convolve(su, np.ones(k), "full")[: len(su)]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rates.append(np.where(ep_s > 0, su_s / ep_s, np.nan))
+        curves[ablation] = (steps, np.array(rates))
+    return curves
+
+
+def plot_success(csv_path, out_png, title: str = "", smooth: int = 10):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = load_curves(Path(csv_path), smooth)
+    fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
+    for ablation in sorted(curves, key=lambda a: ORDER.index(a) if a in ORDER else 99):
+        steps, rates = curves[ablation]
+        with np.errstate(invalid="ignore"), __import__("warnings").catch_warnings():
+            __import__("warnings").simplefilter("ignore", RuntimeWarning)
+            mean, std = np.nanmean(rates, 0), np.nanstd(rates, 0)
+        color = COLORS.get(ablation)
+        label = {"mrbt": "MRBT", "rbt": "RBT", "procedure": "Procedure", "task": "Task"}.get(ablation, ablation)
+        ax.plot(steps, mean, color=color, label=f"{label} ({rates.shape[0]} seeds)", lw=1.5)
+        ax.fill_between(steps, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), color=color, alpha=0.2, lw=0)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out_png)
+    plt.close(fig)
+    return Path(out_png)
+
+
+def main(argv=None):
+    from experiments.config import parse_overrides
+
+    args = dict(parse_overrides(sys.argv[1:] if argv is None else argv))
+    unknown = set(args) - {"run", "smooth", "out", "title"}
+    if unknown or "run" not in args:
+        raise SystemExit(f"usage: python -m experiments.plots run=<folder> [smooth=10] [out=...] [title=...]"
+                         f"{'; unknown keys ' + ', '.join(sorted(unknown)) if unknown else ''}")
+    run = Path(str(args["run"]))
+    out = Path(str(args.get("out", run / "success.png")))
+    plot_success(run / "metrics.csv", out, title=str(args.get("title", run.name)), smooth=int(args.get("smooth", 10)))
+    print(out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,209 @@
+"""Train PPO with an MRBT (or an ablation of it) as reward and action-mask function.
+
+    python -m experiments.run config=lockedroom                    # MRBT, 2M steps, auto seeds
+    python -m experiments.run config=lockedroom ablation=all seeds=4
+    python -m experiments.run config=doorkey env_kwargs.size=6 total_steps=200000 ppo.lr=1e-3
+    python -m experiments.run resume=results/lockedroom-mrbt-20261213-140000
+
+All ablations x seeds of a command train as one vmapped program, jitted once per chunk length
+(the run is cut into about `checkpoints` chunks to report progress and write checkpoints; a
+chunked run equals an unchunked one bit for bit). The run folder holds:
+    config.yaml       resolved config (+ seeds, device, PPO fields, spec path)
+    metrics.csv       per run and 2048-step window: episodes, successes, success_rate, losses
+    success.png       success-rate curves, mean and std over seeds, one line per ablation
+    final_eval.json   evaluation success per run and per ablation (mean, std)
+    summary.json      timings (compile separate), throughput, final numbers
+    checkpoints/      orbax checkpoints (resume continues the same curve)
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import yaml
+
+from experiments import checkpoint
+from experiments.config import ConfigError, resolve_config
+from experiments.study import build_study, default_seeds, run_dir_name
+
+WINDOW_KEYS = ("episodes", "successes", "return_sum", "length_sum", "reward_sum")
+LOSS_KEYS = ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")
+CSV_COLUMNS = ("ablation", "seed", "window", "env_steps", "episodes", "successes", "success_rate",
+               "mean_return", "mean_length") + LOSS_KEYS
+
+
+def chunk_size(num_updates: int, target_chunks: int) -> int:
+    """Updates per chunk: a divisor of num_updates near num_updates / target_chunks if one is
+    close (one compiled chunk length), else that size with a shorter last chunk."""
+    want = max(1, -(-num_updates // target_chunks))
+    for c in range(want, max(1, want // 2) - 1, -1):
+        if num_updates % c == 0:
+            return c
+    for c in range(want + 1, 2 * want + 1):
+        if num_updates % c == 0:
+            return c
+    return want
+
+
+def write_metrics_csv(path: Path, labels, metrics: dict, window: int):
+    episodes = metrics["episodes"]  # [R, U, W]
+    R, U, W = episodes.shape
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CSV_COLUMNS)
+        for r, (ablation, seed) in enumerate(labels):
+            for u in range(U):
+                losses = [f"{float(metrics[k][r, u]):.6g}" for k in LOSS_KEYS]
+                for j in range(W):
+                    n = int(episodes[r, u, j])
+                    s = int(metrics["successes"][r, u, j])
+                    idx = u * W + j
+                    sr = f"{s / n:.6g}" if n else ""
+                    ret = f"{float(metrics['return_sum'][r, u, j]) / n:.6g}" if n else ""
+                    length = f"{float(metrics['length_sum'][r, u, j]) / n:.6g}" if n else ""
+                    w.writerow([ablation, seed, idx, (idx + 1) * window, n, s, sr, ret, length, *losses])
+
+
+def _last_success(metrics: dict, labels, ablations, last_windows: int = 5) -> dict[str, float]:
+    e = metrics["episodes"].reshape(len(labels), -1)[:, -last_windows:].sum(-1)
+    s = metrics["successes"].reshape(len(labels), -1)[:, -last_windows:].sum(-1)
+    sr = s / np.maximum(e, 1)
+    return {a: float(np.mean([sr[i] for i, (ab, _) in enumerate(labels) if ab == a])) for a in ablations}
+
+
+def _progress(total, initial, enabled):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True,
+                file=sys.stderr, desc="train")
+
+
+def prepare(argv: list[str]):
+    cfg = resolve_config(argv)
+    if cfg["resume"] is not None:
+        run_dir = Path(cfg["resume"])
+        saved_path = run_dir / "config.yaml"
+        if not saved_path.exists():
+            raise ConfigError(f"resume={run_dir}: no config.yaml there (not a run folder)")
+        allowed = {"resume", "progress"}
+        extra = [k.split("=")[0] for k in argv if k.split("=")[0] not in allowed]
+        if extra:
+            raise ConfigError(f"resume takes the run's own config; only {sorted(allowed)} may be given, got {extra}")
+        saved = yaml.safe_load(saved_path.read_text())
+        cfg = {**saved["config"], "resume": str(run_dir), "progress": cfg["progress"]}
+        return cfg, int(saved["seeds"]), run_dir
+    seeds = default_seeds(cfg)
+    run_dir = Path(cfg["out"]) / (cfg["name"] or run_dir_name(cfg))
+    if (run_dir / "checkpoints").exists():
+        raise ConfigError(f"{run_dir} already holds a run; continue it with resume={run_dir} or pick another name=")
+    return cfg, seeds, run_dir
+
+
+def main(argv: list[str] | None = None) -> Path:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        cfg, seeds, run_dir = prepare(argv)
+    except ConfigError as e:
+        raise SystemExit(f"error: {e}") from None
+    t_start = time.perf_counter()
+    study = build_study(cfg, seeds)
+    pcfg = study.ppo_cfg
+    labels = study.run_labels()
+    device = f"{jax.default_backend()} ({jax.devices()[0].device_kind})"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    resolved = {"config": {k: v for k, v in cfg.items() if k != "resume"}, "seeds": seeds, "device": device,
+                "ablations": list(study.ablations), "ppo": dataclasses.asdict(pcfg), "spec": study.spec_path,
+                "jax": jax.__version__}
+    if cfg["resume"] is None:
+        (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
+    print(f"run folder {run_dir}  device {device}  ablations {','.join(study.ablations)}  seeds {seeds}  "
+          f"{pcfg.num_updates} updates x {pcfg.steps_per_update} steps", file=sys.stderr)
+
+    keys = study.keys()
+    init = study.init_fn()
+    abstract = jax.eval_shape(init, keys, study.params)
+    done, metrics = 0, None
+    found = checkpoint.latest(run_dir) if cfg["resume"] is not None else None
+    if cfg["resume"] is not None and found is None:
+        raise SystemExit(f"error: resume={run_dir}: no checkpoint to resume from")
+    if found:
+        done, step_dir = found
+        rs, metrics = checkpoint.restore(step_dir, abstract)
+        print(f"resumed from {step_dir} ({done} updates done)", file=sys.stderr)
+    else:
+        rs = init(keys, study.params)
+
+    nu, spu = pcfg.num_updates, pcfg.steps_per_update
+    chunk = chunk_size(nu, cfg["checkpoints"])
+    compiled: dict[int, object] = {}
+    compile_s, train_s, steps_trained = 0.0, 0.0, 0
+    bar = _progress(nu * spu, done * spu, cfg["progress"])
+    while done < nu:
+        n = min(chunk, nu - done)
+        if n not in compiled:
+            t0 = time.perf_counter()
+            compiled[n] = study.run_fn(n).lower(rs, study.params).compile()
+            compile_s += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rs, m = compiled[n](rs, study.params)
+        m = jax.device_get(m)
+        dt = time.perf_counter() - t0
+        train_s += dt
+        steps_trained += n * spu * study.num_runs
+        metrics = m if metrics is None else {k: np.concatenate([metrics[k], m[k]], axis=1) for k in m}
+        done += n
+        checkpoint.save(run_dir, done, rs, metrics)
+        write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
+        if bar is not None:
+            last = _last_success(metrics, labels, study.ablations)
+            bar.update(n * spu)
+            bar.set_postfix({"steps/s": f"{n * spu * study.num_runs / dt:,.0f}",
+                             **{f"sr[{a}]": f"{v:.2f}" for a, v in last.items()}})
+    if bar is not None:
+        bar.close()
+    write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
+
+    # final evaluation with the training wrapper (masks as trained; see experiments.evaluate)
+    t0 = time.perf_counter()
+    eval_keys = jax.numpy.stack([jax.random.key(cfg["seed"] + 100_000 + s) for _ in study.ablations
+                                 for s in range(seeds)])
+    ev = jax.device_get(study.eval_fn(cfg["eval_episodes"], bool(cfg["eval_greedy"]))(
+        rs.params, eval_keys, study.params))
+    eval_s = time.perf_counter() - t0
+    per_run = [{"ablation": a, "seed": s, "success_rate": float(ev["success_rate"][i]),
+                "unfinished": int(ev["unfinished"][i]), "mean_length": float(ev["mean_length"][i])}
+               for i, (a, s) in enumerate(labels)]
+    per_ablation = {}
+    for a in study.ablations:
+        xs = [r["success_rate"] for r in per_run if r["ablation"] == a]
+        per_ablation[a] = {"mean": float(np.mean(xs)), "std": float(np.std(xs)), "seeds": len(xs)}
+    final = {"episodes_per_run": cfg["eval_episodes"], "greedy": bool(cfg["eval_greedy"]),
+             "per_ablation": per_ablation, "per_run": per_run}
+    (run_dir / "final_eval.json").write_text(json.dumps(final, indent=2))
+
+    from experiments.plots import plot_success
+
+    title = f"{cfg['env']}{' (stochastic)' if cfg['stochastic'] else ''}"
+    plot_success(run_dir / "metrics.csv", run_dir / "success.png", title=title)
+    summary = {"device": device, "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
+               "compile_s": round(compile_s, 2), "train_s": round(train_s, 2),
+               "env_steps_per_s": round(steps_trained / train_s, 1) if train_s else None,
+               "eval_s": round(eval_s, 2), "wall_s": round(time.perf_counter() - t_start, 2),
+               "last_windows_success": _last_success(metrics, labels, study.ablations),
+               "final_eval_success": {a: v["mean"] for a, v in per_ablation.items()}}
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+    return run_dir
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,160 @@
+"""One experiment = (ablations x seeds) PPO runs batched into one vmapped, jitted program.
+
+Used by experiments.run (training) and experiments.evaluate (replay). Run r of the batch is
+ablation `r // seeds`, seed `r % seeds`; every ablation sees the same PRNG key per seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from experiments.config import SPEC_DIR, ppo_config
+from mrbt_jax import ppo
+from mrbt_jax.wrappers import ABLATIONS, AutoReset, MRBTWrapper
+
+
+def make_base_env(cfg: dict):
+    """envs.make(name, stochastic, **env_kwargs); `env: package.module:factory` names any other
+    constructor taking the same arguments (how the tests train on toy environments)."""
+    if ":" in str(cfg["env"]):
+        import importlib
+
+        module, _, attr = str(cfg["env"]).partition(":")
+        factory = getattr(importlib.import_module(module), attr)
+        return factory(stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
+    import envs
+
+    make = getattr(envs, "make", None)
+    if make is None:
+        from envs.registry import make
+    return make(cfg["env"], stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
+
+
+def load_run_spec(cfg: dict, task_space_name: str):
+    """The configured spec, or experiments/specs/<task space>.yaml. A spec written for a family
+    name (doorkey) is re-targeted at a resized variant (doorkey-6x6) and validated again."""
+    from mrbt_jax.spec import load_spec, spec_from_dict
+
+    path = cfg["spec"]
+    if path is None:
+        family = task_space_name.split("-")[0]
+        candidates = [SPEC_DIR / f"{task_space_name}.yaml", SPEC_DIR / f"{family}.yaml"]
+        found = [p for p in candidates if p.exists()]
+        if not found:
+            raise FileNotFoundError(f"no MRBT spec for task space {task_space_name!r}: looked for "
+                                    f"{', '.join(map(str, candidates))}; pass spec=<file>")
+        path = found[0]
+    spec = load_spec(str(path))
+    if spec.task_space != task_space_name:
+        data = spec.to_dict()
+        data["task_space"] = task_space_name
+        spec = spec_from_dict(data, origin=f"{path} (re-targeted at {task_space_name})")
+    return spec, str(path)
+
+
+def ablation_list(cfg: dict) -> tuple[str, ...]:
+    return ABLATIONS if cfg["ablation"] == "all" else (cfg["ablation"],)
+
+
+@dataclasses.dataclass
+class Study:
+    cfg: dict
+    base_env: Any
+    env: Any  # AutoReset(MRBTWrapper(...))
+    ablations: tuple[str, ...]
+    seeds: int
+    ppo_cfg: ppo.PPOConfig
+    trainer: ppo.Trainer
+    params: Any  # batched env params (or None: shared)
+    params_axes: Any
+    spec_path: str | None
+
+    @property
+    def num_runs(self) -> int:
+        return len(self.ablations) * self.seeds
+
+    def run_labels(self) -> list[tuple[str, int]]:
+        return [(a, s) for a in self.ablations for s in range(self.seeds)]
+
+    def keys(self) -> jax.Array:
+        per_seed = [jax.random.key(self.cfg["seed"] + s) for s in range(self.seeds)]
+        return jnp.stack([per_seed[s] for _ in self.ablations for s in range(self.seeds)])
+
+    @property
+    def eval_max_steps(self) -> int:
+        return int(getattr(self.base_env, "max_steps", 1000)) + 1
+
+    _cache: dict = dataclasses.field(default_factory=dict)
+
+    def _cached(self, key, build):
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
+
+    def init_fn(self):
+        return self._cached("init", lambda: jax.jit(jax.vmap(self.trainer.init, in_axes=(0, self.params_axes))))
+
+    def run_fn(self, num_updates: int):
+        run = lambda rs, p: self.trainer.run(rs, p, num_updates)
+        return self._cached(("run", num_updates), lambda: jax.jit(jax.vmap(run, in_axes=(0, self.params_axes))))
+
+    def eval_fn(self, episodes: int, greedy: bool):
+        ev = lambda params, key, p: self.trainer.evaluate(params, key, p, episodes, self.eval_max_steps, greedy)
+        return self._cached(("eval", episodes, greedy),
+                            lambda: jax.jit(jax.vmap(ev, in_axes=(0, 0, self.params_axes))))
+
+
+def mission_vocab_of(env) -> int | None:
+    codec = getattr(env, "codec", None)
+    return len(codec.vocab) if codec is not None and hasattr(codec, "vocab") else None
+
+
+def build_study(cfg: dict, seeds: int) -> Study:
+    base = make_base_env(cfg)
+    ablations = ablation_list(cfg)
+    spec, spec_path = (None, None)
+    if any(a != "task" for a in ablations):
+        spec, spec_path = load_run_spec(cfg, base.task_space.name)
+    wrapper = MRBTWrapper(base, spec, "all" if len(ablations) > 1 else ablations[0])
+    env = AutoReset(wrapper)
+    pcfg = ppo_config(cfg)
+    vocab = mission_vocab_of(base)
+    if vocab is not None and "mission_vocab" not in cfg["ppo"]:
+        pcfg = dataclasses.replace(pcfg, mission_vocab=vocab)
+    check_mission_range(env, pcfg.mission_vocab)
+    trainer = ppo.make_trainer(pcfg, env)
+    if len(ablations) > 1:
+        per_run = [wrapper.params_for(a) for a in ablations for _ in range(seeds)]
+        params = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *per_run)
+        axes = 0
+    else:
+        params, axes = wrapper.default_params, None
+    return Study(cfg, base, env, ablations, seeds, pcfg, trainer, params, axes, spec_path)
+
+
+def check_mission_range(env, vocab: int):
+    obs, _ = env.reset(jax.random.key(0), env.default_params)
+    if "mission" in obs:
+        top = int(np.max(np.asarray(obs["mission"])))
+        if top >= vocab:
+            raise ValueError(f"mission token id {top} >= mission_vocab {vocab}; set ppo.mission_vocab")
+
+
+def default_seeds(cfg: dict) -> int:
+    if cfg["seeds"] != "auto":
+        return int(cfg["seeds"])
+    return cfg["cpu_seeds"] if jax.default_backend() == "cpu" else cfg["gpu_seeds"]
+
+
+def run_dir_name(cfg: dict) -> str:
+    import datetime
+
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = cfg["config"] or cfg["env"]
+    return f"{Path(str(base)).stem}-{cfg['ablation']}-{stamp}"

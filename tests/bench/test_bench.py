@@ -1,0 +1,90 @@
+"""Smoke tests of experiments.bench at tiny sizes (2^4 envs, 8 steps) on the CPU.
+
+The XLand-MiniGrid / NAVIX rows must either run or be reported as missing with the package's
+name; the PPO training suite is marked slow (its compile dominates).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import pytest
+
+from experiments import bench
+
+TINY = ["device=cpu", "log2s=4", "steps=8", "min_steps=8", "repeats=1", "tasks=lockedroom"]
+
+
+def _load(out):
+    result = json.loads((out / "bench.json").read_text())
+    md = (out / "bench.md").read_text()
+    return result, md
+
+
+def test_options_are_validated():
+    with pytest.raises(SystemExit, match="valid"):
+        bench.parse_opts(["suite=fast"])
+    with pytest.raises(SystemExit, match="bad option"):
+        bench.parse_opts(["max_log=3"])
+    with pytest.raises(SystemExit, match="unknown"):
+        bench.parse_opts(["workloads=ours,gymnax"])
+    opts = bench.parse_opts(["min_log2=8", "max_log2=13", "log2_step=2"])
+    assert bench.batch_log2s(opts) == [8, 10, 12, 13]
+    assert bench.batch_log2s(bench.parse_opts(["log2s=16,8,13"])) == [8, 13, 16]
+    assert bench.rollout_steps(2**20, bench.parse_opts([])) == 32  # 2^25 steps per call
+    assert bench.rollout_steps(2**8, bench.parse_opts([])) == 256
+    assert bench.rollout_steps(2**30, bench.parse_opts([])) == 16
+
+
+def test_env_suite_ours_and_peers(tmp_path):
+    out = tmp_path / "b"
+    bench.main(["suite=env", f"out={out}", "python=0", "workloads=ours,ours+mrbt,xminigrid,navix", *TINY],
+               log=lambda *_: None)
+    result, md = _load(out)
+    rows = {r["workload"]: r for r in result["rows"]}
+    for w in ("ours", "ours+mrbt"):
+        r = rows[w]
+        assert r["status"] == "ok" and r["envs"] == 16 and r["steps"] == 8
+        assert r["steps_per_s"] == pytest.approx(16 * 8 / r["run_s"])
+        assert r["compile_s"] > 0 and r["program_bytes"]["argument"] > 0
+    # random actions earn MRBT switch rewards (+-0.5) only with the tree; the raw env's reward is
+    # the sparse goal reward
+    assert "ours+mrbt/lockedroom" in result["meta"]["workloads"]
+    for peer, pkg in (("xminigrid", "xminigrid"), ("navix", "navix")):
+        r = rows[peer]
+        if importlib.util.find_spec(pkg) is None:
+            assert r["status"] == "missing" and pkg in r["why"]
+            assert any(pkg in n for n in result["notes"])
+        else:
+            assert r["status"] == "ok", r
+    assert "## lockedroom: env steps/s" in md and "| ours+mrbt |" in md
+    assert not (out / "bench.partial.json").exists()
+
+
+def test_python_suite_paper_stack(tmp_path):
+    out = tmp_path / "p"
+    bench.main(["suite=env", f"out={out}", "workloads=ours+mrbt", "python_steps=30", "vector_workers=2",
+                "vector_steps=5", *TINY], log=lambda *_: None)
+    result, md = _load(out)
+    py = {r["workload"]: r for r in result["rows"] if r["suite"] == "python"}
+    assert set(py) == set(bench.PYTHON_WORKLOADS)
+    assert all(r["status"] == "ok" and r["steps_per_s"] > 0 for r in py.values())
+    assert py["farama-vec+mrbt"]["envs"] == 2 and py["farama-vec+mrbt"]["steps"] == 10
+    assert py["farama+mrbt"]["steps"] == 30
+    assert "x one Farama env + Python MRBT" in md
+    # re-rendering from the JSON alone reproduces the table
+    (out / "bench.md").unlink()
+    bench.main([f"plot={out / 'bench.json'}"], log=lambda *_: None)
+    assert (out / "bench.md").read_text() == md
+
+
+@pytest.mark.slow
+def test_train_suite(tmp_path):
+    out = tmp_path / "t"
+    bench.main(["suite=train", "device=cpu", f"out={out}", "train_log2s=4", "train_updates=1"], log=lambda *_: None)
+    result, md = _load(out)
+    (row,) = result["rows"]
+    assert row["status"] == "ok" and row["steps"] == 16 * 64
+    assert row["steps_per_s"] == pytest.approx(row["steps"] / row["run_s"])
+    assert "Full PPO training with MRBT" in md

@@ -1,0 +1,222 @@
+"""verify_spec: run the five specifications on an MRBT spec and return a Report.
+
+    from verify import verify_spec, VerifyConfig, Report
+    report = verify_spec(spec, VerifyConfig(horizon=25, n_distinct=10, timeout_s=60.0,
+                                            inconclusive="accept"), checks=None)
+
+`spec` is a `mrbt_jax.spec.Spec` (or anything `load_spec` accepts: a path or a mapping).
+`checks` = None runs everything the (possibly partial) spec allows; otherwise a list of
+(spec_name, subtask_index | None), subtask indices 0-based into spec.subtasks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import time
+from pathlib import Path
+from typing import Callable, Iterable, Mapping, Sequence
+
+from mrbt_jax.logic import ir, parse_formula
+from mrbt_jax.schema import TaskSpace, get_task_space
+from verify import minigrid_model as mm
+from verify.specs import SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
+
+INCONCLUSIVE_POLICIES = ("accept", "reject")
+
+
+@dataclasses.dataclass(frozen=True)
+class VerifyConfig:
+    horizon: int = 25
+    n_distinct: int = 10
+    timeout_s: float = 60.0  # per specification check
+    inconclusive: str = "accept"  # accept (with a warning, the paper's policy) | reject
+    distinct: str = "initial"  # what N distinct solutions differ in: initial | trajectory
+    induction: bool = True  # try one-step induction before bounded search for universal specs
+    symmetry: str = "auto"  # auto: fix LockedRoom's colouring when no formula names a colour | off
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.inconclusive not in INCONCLUSIVE_POLICIES:
+            raise ValueError(f"inconclusive must be one of {INCONCLUSIVE_POLICIES}, got {self.inconclusive!r}")
+        if self.distinct not in ("initial", "trajectory"):
+            raise ValueError(f"distinct must be 'initial' or 'trajectory', got {self.distinct!r}")
+        if self.symmetry not in ("auto", "off"):
+            raise ValueError(f"symmetry must be 'auto' or 'off', got {self.symmetry!r}")
+        if self.horizon < 2:
+            raise ValueError("horizon must be >= 2")
+        if self.n_distinct < 1:
+            raise ValueError("n_distinct must be >= 1")
+        if not self.timeout_s > 0:
+            raise ValueError("timeout_s must be > 0")
+
+
+@dataclasses.dataclass
+class Report:
+    task_space: str
+    config: VerifyConfig
+    results: list[CheckResult]
+    subtasks: list[dict]  # name, completion, proximity (formula text)
+    total_seconds: float = 0.0
+    created: str = ""
+    model: dict = dataclasses.field(default_factory=dict)  # what the symbolic model assumed
+    warnings: list[str] = dataclasses.field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        ok = ("pass", "inconclusive") if self.config.inconclusive == "accept" else ("pass",)
+        return all(r.verdict in ok for r in self.results)
+
+    @property
+    def failures(self) -> list[CheckResult]:
+        return [r for r in self.results if r.verdict == "fail"]
+
+    def to_dict(self) -> dict:
+        return {"format": "mrbt-verification/1", "task_space": self.task_space,
+                "config": dataclasses.asdict(self.config), "passed": self.passed,
+                "total_seconds": self.total_seconds, "created": self.created, "subtasks": self.subtasks,
+                "model": self.model, "warnings": self.warnings, "results": [r.to_dict() for r in self.results]}
+
+    def to_json(self, indent: int | None = 1) -> str:
+        return json.dumps(self.to_dict(), indent=indent)
+
+    @classmethod
+    def from_json(cls, data: str | bytes | Mapping) -> "Report":
+        d = json.loads(data) if isinstance(data, (str, bytes)) else dict(data)
+        if d.get("format") != "mrbt-verification/1":
+            raise ValueError(f"not a verification report (format {d.get('format')!r})")
+        return cls(task_space=d["task_space"], config=VerifyConfig(**d["config"]),
+                   results=[CheckResult.from_dict(r) for r in d["results"]], subtasks=d["subtasks"],
+                   total_seconds=d["total_seconds"], created=d["created"], model=d.get("model", {}),
+                   warnings=d.get("warnings", []))
+
+    def table(self) -> str:
+        rows = [("spec", "subtask", "verdict", "seconds", "detail")]
+        for r in self.results:
+            sub = "all" if r.subtask is None else f"{r.subtask} {self.subtasks[r.subtask]['name']}"
+            rows.append((r.spec, sub, r.verdict, f"{r.seconds:.2f}", r.detail[:70]))
+        widths = [max(len(x[i]) for x in rows) for i in range(4)]
+        out = []
+        for k, row in enumerate(rows):
+            out.append("  ".join(c.ljust(w) for c, w in zip(row[:4], widths)) + "  " + row[4])
+            if k == 0:
+                out.append("-" * (sum(widths) + 8 + 6))
+        verdict = "PASSED" if self.passed else "FAILED"
+        out.append(f"{verdict} ({self.task_space}, H={self.config.horizon}, N={self.config.n_distinct}, "
+                   f"timeout {self.config.timeout_s:g} s, inconclusive={self.config.inconclusive}) "
+                   f"in {self.total_seconds:.1f} s")
+        return "\n".join(out)
+
+
+# -- spec plumbing --------------------------------------------------------------------------
+
+def _resolve_spec(spec):
+    if hasattr(spec, "subtasks") and hasattr(spec, "task_space"):
+        return spec
+    from mrbt_jax.spec import load_spec  # the lead's loader (validates formulas and masks)
+
+    return load_spec(spec)
+
+
+def _formula(x, space: TaskSpace) -> ir.Formula | None:
+    if x is None:
+        return None
+    if isinstance(x, ir.Formula):
+        return x
+    if isinstance(x, str):
+        return parse_formula(x, space)
+    raise TypeError(f"expected formula text or a parsed Formula, got {type(x).__name__}")
+
+
+def subtask_formulas(spec) -> tuple[TaskSpace, list[SubtaskFormulas]]:
+    space = spec.task_space if isinstance(spec.task_space, TaskSpace) else get_task_space(spec.task_space)
+    subs = []
+    for i, st in enumerate(spec.subtasks):
+        comp = _formula(getattr(st, "completion", None), space)
+        if comp is None:
+            raise ValueError(f"subtasks[{i}] has no completion formula: nothing can be verified for it")
+        subs.append(SubtaskFormulas(getattr(st, "name", f"subtask {i}"), comp,
+                                    _formula(getattr(st, "proximity", None), space)))
+    return space, subs
+
+
+def default_checks(subs: Sequence[SubtaskFormulas]) -> list[tuple[str, int | None]]:
+    out: list[tuple[str, int | None]] = []
+    for i, st in enumerate(subs):
+        out += [("completion_correctness", i), ("completion_nontriviality", i)]
+        if st.proximity is not None:
+            out += [("proximity_correctness", i), ("proximity_nontriviality", i)]
+    out.append(("maximal_reward", None))
+    return out
+
+
+def _names_a_colour(subs: Sequence[SubtaskFormulas], space: TaskSpace) -> bool:
+    def walk(e: ir.Expr) -> bool:
+        if isinstance(e, ir.Const) and e.type.kind == "enum" and e.type.domain == "color":
+            return True
+        return any(walk(c) for c in ir.children(e))
+
+    fs = [s.completion for s in subs] + [s.proximity for s in subs if s.proximity is not None]
+    fs.append(parse_formula(space.goal, space))
+    return any(walk(f.expr) for f in fs)
+
+
+def build_models(space: TaskSpace, subs: Sequence[SubtaskFormulas], config: VerifyConfig):
+    """(bounded model, one-step model or None, notes) for a task space."""
+    if space.name not in mm.MODELS:
+        raise NotImplementedError(f"no symbolic model for task space {space.name!r} yet "
+                                  f"(MiniGrid models: {', '.join(mm.MODELS)})")
+    kw = {}
+    notes = []
+    if space.name == "lockedroom" and config.symmetry == "auto" and not _names_a_colour(subs, space):
+        kw["fix_colors"] = True
+        notes.append("colour symmetry: no formula names a colour constant, so room r's door has colour r "
+                     "without loss of generality")
+    bmc = mm.make_model(space.name, horizon=config.horizon, **kw)
+    step = mm.make_model(space.name, horizon=2, free_start=True, **kw) if config.induction else None
+    return bmc, step, notes
+
+
+def model_facts(m: mm.MiniGridModel) -> dict:
+    return {"family": "minigrid", "task_space": m.space.name, "size": m.size, "horizon": m.H,
+            "dynamics": "Farama minigrid 3.x step rules, deterministic (no stochastic key drops); "
+                        "an episode freezes once the task goal holds",
+            "reset": (type(m).__doc__ or "").strip()}
+
+
+def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple[str, int | None]] | None = None,
+                progress: Callable[[int, int, CheckResult], None] | None = None) -> Report:
+    config = config or VerifyConfig()
+    spec = _resolve_spec(spec)
+    space, subs = subtask_formulas(spec)
+    checks = default_checks(subs) if checks is None else [(str(a), b) for a, b in checks]
+    for name, idx in checks:
+        if name not in SPEC_NAMES:
+            raise ValueError(f"unknown specification {name!r}; known: {', '.join(SPEC_NAMES)}")
+    t0 = time.monotonic()
+    bmc, step, notes = build_models(space, subs, config)
+    checker = Checker(bmc, subs, n_distinct=config.n_distinct, distinct=config.distinct, seed=config.seed,
+                      step_model=step)
+    results = []
+    for k, (name, idx) in enumerate(checks):
+        r = checker.run(name, idx, config.timeout_s)
+        results.append(r)
+        if progress is not None:
+            progress(k + 1, len(checks), r)
+    warnings = list(notes)
+    for r in results:
+        if r.verdict == "inconclusive":
+            sub = "" if r.subtask is None else f" subtask {r.subtask}"
+            policy = "accepted (paper's policy)" if config.inconclusive == "accept" else "rejected"
+            warnings.append(f"{r.spec}{sub}: inconclusive after {config.timeout_s:g} s, {policy}")
+    return Report(task_space=space.name, config=config, results=results,
+                  subtasks=[{"name": s.name, "completion": s.completion.source,
+                             "proximity": s.proximity.source if s.proximity is not None else None} for s in subs],
+                  total_seconds=round(time.monotonic() - t0, 3),
+                  created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                  model=model_facts(bmc), warnings=warnings)
+
+
+def load_report(path: str | Path) -> Report:
+    return Report.from_json(Path(path).read_text())

@@ -1,0 +1,110 @@
+"""CLI: verify an MRBT spec file with Z3 and write a JSON report.
+
+    python -m verify.run config=lockedroom            # experiments/specs/lockedroom.yaml
+    python -m verify.run spec=path/to/spec.yaml [horizon=25 n_distinct=10 timeout_s=60
+                         inconclusive=accept|reject distinct=initial|trajectory induction=true
+                         symmetry=auto|off seed=0 only=completion_correctness:0,maximal_reward
+                         out=results/verify/<name>.json]
+
+Prints one line per check as it finishes (progress), then the table (spec, subtask, verdict,
+seconds). Exit status 0 when the report passes under the inconclusive policy, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from verify.api import VerifyConfig, verify_spec
+
+SPECS_DIR = Path(__file__).resolve().parent.parent / "experiments" / "specs"
+_BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+
+
+def parse_args(argv: list[str]) -> dict:
+    out = {}
+    for a in argv:
+        if "=" not in a:
+            raise SystemExit(f"arguments are key=value, got {a!r}; see `python -m verify.run --help`")
+        k, v = a.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def config_from(args: dict) -> VerifyConfig:
+    fields = {f.name: f for f in dataclasses.fields(VerifyConfig)}
+    kw = {}
+    for k, v in args.items():
+        if k in ("config", "spec", "out", "only"):
+            continue
+        if k not in fields:
+            valid = ", ".join(["config", "spec", "out", "only", *fields])
+            raise SystemExit(f"unknown key {k!r}; valid keys: {valid}")
+        default = fields[k].default
+        if isinstance(default, bool):
+            if v.lower() not in _BOOL:
+                raise SystemExit(f"{k} must be true or false, got {v!r}")
+            kw[k] = _BOOL[v.lower()]
+        elif isinstance(default, int):
+            kw[k] = int(v)
+        elif isinstance(default, float):
+            kw[k] = float(v)
+        else:
+            kw[k] = v
+    try:
+        return VerifyConfig(**kw)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
+
+
+def parse_only(text: str | None):
+    if not text:
+        return None
+    out = []
+    for item in text.split(","):
+        name, _, idx = item.partition(":")
+        out.append((name, int(idx) if idx else None))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    args = parse_args(argv)
+    if ("spec" in args) == ("config" in args):
+        raise SystemExit("give exactly one of config=<task space> or spec=<file>")
+    path = Path(args["spec"]) if "spec" in args else SPECS_DIR / f"{args['config']}.yaml"
+    if not path.exists():
+        raise SystemExit(f"spec file not found: {path}")
+    config = config_from(args)
+    from mrbt_jax.spec import load_spec
+
+    spec = load_spec(path)
+    print(f"verifying {path} ({spec.task_space}, {len(spec.subtasks)} subtasks) with H={config.horizon}, "
+          f"N={config.n_distinct}, timeout {config.timeout_s:g} s per check", flush=True)
+
+    def progress(k, n, r):
+        sub = "" if r.subtask is None else f"[{r.subtask}]"
+        print(f"  [{k}/{n}] {r.spec}{sub}: {r.verdict} ({r.seconds:.2f} s)", flush=True)
+
+    report = verify_spec(spec, config, checks=parse_only(args.get("only")), progress=progress)
+    print()
+    print(report.table())
+    for w in report.warnings:
+        print("warning:", w)
+    for r in report.failures:
+        if r.debug_prompt:
+            print("\n--- debug prompt:", r.spec, "" if r.subtask is None else r.subtask, "---")
+            print(r.debug_prompt)
+    out = Path(args.get("out") or Path("results") / "verify" / f"{path.stem}.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(report.to_json())
+    print(f"\nreport written to {out}")
+    return 0 if report.passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
