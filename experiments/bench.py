@@ -3,7 +3,7 @@
     python -m experiments.bench [suite=env|train|all] [device=cpu|gpu] [out=results/bench]
         [min_log2=8] [max_log2=20] [log2_step=2] [log2s=8,13,16] [tasks=doorkey,lockedroom]
         [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432]
-        [repeats=3] [autoreset=1] [budget_s=0] [python=1] [python_steps=3000]
+        [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
         [train_budget_s=0]
     python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png
@@ -22,7 +22,8 @@ Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside l
 Compile time (lower + compile) is reported apart from run time (best of `repeats` calls after a
 first call); XLA's memory analysis of each program and, where the backend reports it, the
 device's peak bytes in use so far. budget_s > 0 stops starting new JAX measurements once that
-many seconds have passed (the rest is listed as skipped); train_budget_s likewise for training.
+many seconds have passed (the rest is listed as skipped); train_budget_s likewise for training;
+order=desc measures the largest batch first, so a budget cut drops the smallest sizes.
 Writes bench.json, bench.md and (with matplotlib) bench.png into `out`.
 """
 
@@ -46,7 +47,8 @@ OPTS = {
     "suite": "all", "device": "cpu", "out": "results/bench", "min_log2": "8", "max_log2": "20",
     "log2_step": "2", "log2s": "", "tasks": ",".join(TASKS), "workloads": ",".join(WORKLOADS),
     "steps": "256", "target_steps": str(2**25), "min_steps": "16", "repeats": "3", "autoreset": "1",
-    "budget_s": "0", "python": "1", "python_steps": "3000", "vector_workers": "auto", "vector_steps": "400",
+    "order": "asc", "budget_s": "0", "python": "1", "python_steps": "3000", "vector_workers": "auto",
+    "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
     "plot": "",
 }
@@ -83,6 +85,8 @@ def parse_opts(argv):
         opts[k] = v
     if opts["suite"] not in ("env", "train", "all"):
         raise BenchError(f"suite={opts['suite']!r}; valid: env, train, all")
+    if opts["order"] not in ("asc", "desc"):
+        raise BenchError(f"order={opts['order']!r}; valid: asc, desc")
     if opts["device"] not in ("cpu", "gpu"):
         raise BenchError(f"device={opts['device']!r}; valid: cpu, gpu")
     for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS)):
@@ -116,6 +120,10 @@ def batch_log2s(opts):
         raise BenchError(f"min_log2={lo} > max_log2={hi}")
     out = list(range(lo, hi + 1, step))
     return out if out[-1] == hi else out + [hi]
+
+
+def ordered(log2s, opts):
+    return sorted(log2s, reverse=opts["order"] == "desc")
 
 
 def rollout_steps(n, opts):
@@ -292,7 +300,9 @@ def env_suite(opts, log, checkpoint=lambda rows: None):
     clock = Clock(opts["budget_s"])
     dead: dict[tuple, str] = {}  # (workload, task) -> why no larger batch is tried
     metas = {}
-    for log2 in batch_log2s(opts):  # sizes outside, so a budget cut drops the largest for all
+    # sizes outside, so a budget cut drops the same sizes for every workload (the largest with
+    # order=asc, the smallest with order=desc)
+    for log2 in ordered(batch_log2s(opts), opts):
         n = 2**log2
         steps = rollout_steps(n, opts)
         for task in tasks:
@@ -317,7 +327,10 @@ def env_suite(opts, log, checkpoint=lambda rows: None):
                 except Exception as e:  # noqa: BLE001 - one broken workload must not lose the run
                     oom = _is_oom(e)
                     why = f"{type(e).__name__}: {str(e).splitlines()[0][:300] if str(e) else ''}"
-                    dead[(w, task)] = f"out of memory at 2^{log2} envs" if oom else f"failed at 2^{log2} envs ({why})"
+                    if not oom:
+                        dead[(w, task)] = f"failed at 2^{log2} envs ({why})"
+                    elif opts["order"] == "asc":  # larger batches would not fit either
+                        dead[(w, task)] = f"out of memory at 2^{log2} envs"
                     rows.append({**base, "status": "oom" if oom else "error", "why": why})
                     log(f"  {w} {task} 2^{log2}: {'out of memory' if oom else 'ERROR ' + why}")
                     checkpoint(rows)
@@ -384,7 +397,7 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
     updates = int(opts["train_updates"])
     clock = Clock(opts["train_budget_s"])
     rows = []
-    for log2 in sorted({int(x) for x in _list(opts["train_log2s"])}):
+    for log2 in ordered({int(x) for x in _list(opts["train_log2s"])}, opts):
         n = 2**log2
         base = {"suite": "train", "workload": "ppo+mrbt", "task": task, "envs": n}
         if clock.over():
@@ -392,8 +405,10 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             continue
         num_steps = ppo.PRESETS["fast"]["num_steps"]
         per_update = n * num_steps
+        fast = ppo.PRESETS["fast"]
+        minibatches = fast["num_envs"] * fast["num_steps"] // fast["minibatch_size"]  # 4, as the preset
         cfg = ppo.make_config("fast", total_steps=per_update * updates, num_envs=n,
-                              minibatch_size=per_update // ppo.PRESETS["fast"]["update_epochs"], window=per_update)
+                              minibatch_size=per_update // minibatches, window=per_update)
         try:
             trainer = ppo.make_trainer(cfg, env)
             key = jax.random.PRNGKey(0)
@@ -422,7 +437,10 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             rows.append({**base, "status": "oom" if oom else "error", "why": why})
             log(f"  ppo 2^{log2}: {'out of memory' if oom else 'ERROR ' + why}")
             checkpoint(rows)
-            break
+            gc.collect()
+            if not oom or opts["order"] == "asc":
+                break
+            continue
         steps = updates * per_update
         row = {**base, "status": "ok", "num_steps": num_steps, "minibatch_size": cfg.minibatch_size,
                "update_epochs": cfg.update_epochs, "updates": updates, "steps": steps, "compile_s": compile_s,

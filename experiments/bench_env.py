@@ -146,7 +146,8 @@ def main(argv=None):
         ap.error("need 0 <= --min-log2 <= --max-log2 <= 24")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    res = {"device": device_description(), "command": "python -m experiments.bench_env " + " ".join(argv or os.sys.argv[1:]),
+    command = "python -m experiments.bench_env " + " ".join(argv if argv is not None else os.sys.argv[1:])
+    res = {"device": device_description(), "command": command,
            "stochastic": args.stochastic, "farama": {}, "jax": {}}
     for name in names:
         res["farama"][name] = time_farama(name, args.farama_seconds, args.stochastic)

@@ -130,7 +130,8 @@ def main(argv: list[str] | None = None) -> Path:
 
     keys = study.keys()
     init = study.init_fn()
-    abstract = jax.eval_shape(init, keys, study.params)
+    abstract = jax.eval_shape(lambda k, p: jax.vmap(study.trainer.init, in_axes=(0, study.params_axes))(k, p),
+                              keys, study.params)
     done, metrics = 0, None
     found = checkpoint.latest(run_dir) if cfg["resume"] is not None else None
     if cfg["resume"] is not None and found is None:

@@ -98,7 +98,18 @@ class Study:
         return self._cache[key]
 
     def init_fn(self):
-        return self._cached("init", lambda: jax.jit(jax.vmap(self.trainer.init, in_axes=(0, self.params_axes))))
+        """Batched init. Runs are initialised one by one with one jitted single-run init and then
+        stacked: a vmapped network init of 8+ runs deadlocked XLA:CPU (jax 0.10.2) here."""
+        single = self._cached("init1", lambda: jax.jit(self.trainer.init))
+
+        def init(keys, params):
+            outs = []
+            for i in range(keys.shape[0]):
+                p = params if self.params_axes is None else jax.tree_util.tree_map(lambda x: x[i], params)
+                outs.append(single(keys[i], p))
+            return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *outs)
+
+        return init
 
     def run_fn(self, num_updates: int):
         run = lambda rs, p: self.trainer.run(rs, p, num_updates)

@@ -209,6 +209,9 @@ class MiniGridModel:
         self._goal_formula = parse_formula(space.goal, space)
         self.goal_at = [encode(self._goal_formula, v, space) for v in self.views]
         self.constraints = self._initial_constraints() + self._transitions()
+        # history monitors (ghost state: the dynamics never read them) for the history lemmas
+        self.monitors = [self._new_monitors(t) for t in range(horizon)]
+        self.constraints += self._monitor_definitions()
         if lemmas:
             self.constraints += self._lemmas()
 
@@ -290,12 +293,74 @@ class MiniGridModel:
         """Task-space-specific facts of every reachable state (subclasses)."""
         return []
 
+    # -- history monitors and lemmas ------------------------------------------------------------
+    def regions(self) -> list:
+        """(inside(x, y) -> Bool, door slot j): areas the agent does not start in and can only
+        enter through door j (subclasses)."""
+        return []
+
+    def key_region(self):
+        """Bool over the region list: index of the region the key starts in, or None."""
+        return None
+
+    def _new_monitors(self, t: int) -> dict:
+        return {"opened": [z3.Bool(f"opened{j}_{t}") for j in range(len(self.doors))],
+                "visited": [z3.Bool(f"visited{j}_{t}") for j in range(len(self.doors))],
+                "held": z3.Bool(f"held_{t}")}
+
+    def _monitor_definitions(self) -> list:
+        out = []
+        for t in range(self.H):
+            s, mo = self.states[t], self.monitors[t]
+            now_open = [s.door[j] == bv(OPEN, 2) for j in range(len(self.doors))]
+            now_on = [z3.And(s.ax == d.x, s.ay == d.y) for d in self.doors]
+            if t == 0:
+                if self.free_start:
+                    continue  # free ghosts, constrained only by the lemmas at step 0
+                out += [mo["opened"][j] == now_open[j] for j in range(len(self.doors))]
+                out += [mo["visited"][j] == now_on[j] for j in range(len(self.doors))]
+                out.append(mo["held"] == s.carried)
+            else:
+                pm = self.monitors[t - 1]
+                out += [mo["opened"][j] == z3.Or(pm["opened"][j], now_open[j]) for j in range(len(self.doors))]
+                out += [mo["visited"][j] == z3.Or(pm["visited"][j], now_on[j]) for j in range(len(self.doors))]
+                out.append(mo["held"] == z3.Or(pm["held"], s.carried))
+        return out
+
+    def history_lemmas(self, t: int) -> list:
+        """Facts about (state, monitors) true at every step of every run (the tests prove them
+        inductive): a door was open before it was walked through; the agent was in a doorway
+        before it is in the area behind it; the key was held before a locked door opened; the key
+        lies where it started until first picked up, and is picked up from its own room."""
+        s, mo = self.states[t], self.monitors[t]
+        out = []
+        for j, d in enumerate(self.doors):
+            out.append(z3.Implies(s.door[j] == bv(OPEN, 2), mo["opened"][j]))
+            out.append(z3.Implies(z3.And(s.ax == d.x, s.ay == d.y), mo["visited"][j]))
+            out.append(z3.Implies(mo["visited"][j], mo["opened"][j]))
+            if self.key_color is not None:
+                was_locked = z3.Extract(1, 0, d.init_state) == bv(LOCKED, 2)
+                out.append(z3.Implies(z3.And(was_locked, s.door[j] != bv(LOCKED, 2)), mo["held"]))
+        for inside, j in self.regions():
+            out.append(z3.Implies(inside(s.ax, s.ay), mo["visited"][j]))
+        if self.key_color is not None:
+            kx0, ky0, inbox0 = self.key_init
+            out.append(z3.Implies(s.carried, mo["held"]))
+            out.append(z3.Implies(z3.Not(mo["held"]), z3.And(s.kx == kx0, s.ky == ky0, z3.Not(s.carried))))
+            kr = self.key_region()
+            if kr is not None:
+                for r, (inside, j) in enumerate(self.regions()):
+                    out.append(z3.Implies(z3.And(kr == bv(r), mo["held"]), mo["visited"][j]))
+        return out
+
     def _lemmas(self) -> list:
         out = []
         s0 = self.states[0]
+        if self.free_start:
+            out += self.history_lemmas(0)
         for t in range(1, self.H):
             s = self.states[t]
-            out += self.invariant(s)
+            out += self.invariant(s) + self.history_lemmas(t)
             if not self.free_start:
                 # the agent moves at most one cell per step
                 dx = z3.If(s.ax > s0.ax, s.ax - s0.ax, s0.ax - s.ax)
@@ -435,6 +500,9 @@ class DoorKeyModel(MiniGridModel):
         border = z3.Or(x == bv(0), y == bv(0), x == bv(n - 1), y == bv(n - 1))
         return z3.Or(border, z3.And(x == self.split, y != self.doors[0].y))
 
+    def regions(self):
+        return [(lambda x, y: x > self.split, 0)]
+
     def agent_start(self, s):
         n = self.size
         kx, ky, _ = self.key_init
@@ -516,6 +584,14 @@ class LockedRoomModel(MiniGridModel):
         splits = z3.And(z3.Or(x < bv(lw), x > bv(rw)),
                         z3.Or([y == bv(k * (n // 3)) for k in range(3)]))
         return z3.Or(border, hall, splits)
+
+    def regions(self):
+        _, _, rooms = self.room_geometry()
+        return [(lambda x, y, g=g: z3.And(in_range(x, g[2], g[3]), in_range(y, g[4], g[5])), r)
+                for r, g in enumerate(rooms)]
+
+    def key_region(self):
+        return self.key_room
 
     def agent_start(self, s):
         n = self.size

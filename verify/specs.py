@@ -233,6 +233,8 @@ class Checker:
                 "completion_correctness", i, mdl, what, [max(0, t_goal - 1), t_goal],
                 self._formulas_text(i, False), [f"psi_{i}"])
             res.detail = what
+        elif verdict == "pass":
+            res.detail = f"no counterexample up to horizon H={H} (bounded search)"
         return res
 
     def _nontriviality(self, spec, i, terms, label, timeout_s):
@@ -274,6 +276,8 @@ class Checker:
             res.counterexample, res.debug_prompt = self._cex(
                 "proximity_correctness", i, mdl, what, [t, t + 1], self._formulas_text(i), [f"psi_{i}", f"phi_{i}"])
             res.detail = what
+        elif verdict == "pass":
+            res.detail = f"no counterexample up to horizon H={H} (bounded search)"
         return res
 
     def _persist(self, subtasks: Sequence[int]):

@@ -32,7 +32,7 @@ class FetchEnv:
         self.task_space = self.core.task_space
         self.stochastic = bool(stochastic)
         self.mj_model = M.load_model()
-        self.mjx_model = mjx.put_model(self.mj_model)
+        self.mjx_model = mjx.put_model(self.mj_model, impl="jax")  # the pure-JAX MJX backend, on any device
         self._data0 = mjx.make_data(self.mjx_model)
 
     def __repr__(self) -> str:

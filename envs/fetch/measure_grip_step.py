@@ -69,13 +69,64 @@ def measure(run_length: int = 8, carrying: bool = False) -> dict:
         "grip_step": float(np.mean(steadies)),
         "notes": "metres of grip displacement per move action, open gripper, no block; a run of identical "
                  "moves settles at 'steady' after a shorter first move; after the run the grip coasts a "
-                 "little further (coast_after_run). grip_step is the mean steady displacement.",
+                 "little further (coast_after_run). grip_step is the mean steady displacement. "
+                 "carrying_block: the same while holding the 2 kg block, and the z drift per idle action.",
         "per_action": results,
     }
 
 
+def measure_carrying(run_length: int = 6) -> dict:
+    """Per-action grip displacement while holding the 2 kg block (grasped at the home x, y)."""
+    import mujoco
+
+    model = M.load_model()
+    data = mujoco.MjData(model)
+    out = {}
+    for a, name in enumerate(("+x", "-x", "+y", "-y", "+z", "-z")):
+        mujoco.mj_resetData(model, data)
+        home = M.GRIP_HOME.astype(np.float64)
+        data.qpos[M.QPOS_BLOCK_POS] = [home[0], home[1], C.BLOCK_REST_Z]
+        data.qpos[M.QPOS_BLOCK_QUAT] = [1, 0, 0, 0]
+        data.qpos[M.QPOS_FINGERS] = C.FINGER_OPEN_CTRL
+        data.qpos[M.QPOS_GRIP] = [0.0, 0.0, C.BLOCK_REST_Z + 0.005 - home[2]]
+        data.mocap_pos[M.MOCAP_GRIP] = home + data.qpos[M.QPOS_GRIP]
+        mujoco.mj_forward(model, data)
+
+        def act(delta, ctrl):
+            grip = home + data.qpos[M.QPOS_GRIP]
+            data.mocap_pos[M.MOCAP_GRIP] = np.clip(grip + delta, C.WORKSPACE_LOW, C.WORKSPACE_HIGH)
+            data.ctrl[:] = ctrl
+            mujoco.mj_step(model, data, nstep=C.N_SUBSTEPS)
+            return home + data.qpos[M.QPOS_GRIP]
+
+        for _ in range(3):
+            act(np.zeros(3), C.FINGER_CLOSED_CTRL)
+        for _ in range(10):  # lift clear of the table (room for -z runs), then settle
+            act(np.array([0.0, 0.0, C.MOVE_STEP]), C.FINGER_CLOSED_CTRL)
+        for _ in range(3):
+            prev = act(np.zeros(3), C.FINGER_CLOSED_CTRL)
+        axis, sign = a // 2, 1.0 - 2.0 * (a % 2)
+        delta = np.zeros(3)
+        delta[axis] = sign * C.MOVE_STEP
+        steps = []
+        for _ in range(run_length):
+            now = act(delta, C.FINGER_CLOSED_CTRL)
+            steps.append(float(sign * (now[axis] - prev[axis])))
+            prev = now
+        hold = []
+        for _ in range(3):
+            now = act(np.zeros(3), C.FINGER_CLOSED_CTRL)
+            hold.append(float(now[2] - prev[2]))
+            prev = now
+        block_in_hand = bool(np.all(np.abs(data.qpos[M.QPOS_BLOCK_POS] - now) < 0.02))
+        out[name] = {"first": steps[0], "steady": steps[-1], "run": steps, "z_drift_while_holding": hold,
+                     "block_in_hand": block_in_hand}
+    return out
+
+
 def main():
     result = measure()
+    result["carrying_block"] = measure_carrying()
     with open(OUT_PATH, "w") as f:
         json.dump(result, f, indent=2)
     print(json.dumps({k: v for k, v in result.items() if k != "per_action"}, indent=2))

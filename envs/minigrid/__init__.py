@@ -7,10 +7,10 @@ only when that env is made).
 
 import gymnasium as _gym
 
-from envs.minigrid.schema import DOORKEY, DRONESUPPLIER, LOCKEDROOM  # noqa: F401
 from envs.minigrid.doorkey import DoorKey, doorkey_task_space  # noqa: E402
 from envs.minigrid.dronesupplier import DroneSupplier  # noqa: E402
 from envs.minigrid.lockedroom import LockedRoom  # noqa: E402
+from envs.minigrid.schema import DOORKEY, DRONESUPPLIER, LOCKEDROOM  # noqa: F401
 
 for _n in range(5, 16):
     doorkey_task_space(_n)

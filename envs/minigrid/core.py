@@ -18,8 +18,30 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs.minigrid.constants import (
-    BALL, BOX, CLOSED, COLOR, CONTENT_COLOR, CONTENT_TYPE, DIR_TO_VEC, DOOR, DROP, EMPTY, EMPTY_CELL, FLOOR,
-    FORWARD, GOAL, KEY, LAVA, LEFT, LOCKED, OPEN, PICKUP, RIGHT, STATE, TOGGLE, TYPE,
+    BALL,
+    BOX,
+    CLOSED,
+    COLOR,
+    CONTENT_COLOR,
+    CONTENT_TYPE,
+    DIR_TO_VEC,
+    DOOR,
+    DROP,
+    EMPTY,
+    EMPTY_CELL,
+    FLOOR,
+    FORWARD,
+    GOAL,
+    KEY,
+    LAVA,
+    LEFT,
+    LOCKED,
+    OPEN,
+    PICKUP,
+    RIGHT,
+    STATE,
+    TOGGLE,
+    TYPE,
 )
 
 

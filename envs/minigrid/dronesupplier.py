@@ -8,7 +8,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import (
-    BOX, CLOSED, COLOR, CONTENT_COLOR, CONTENT_TYPE, DOOR, EMPTY_CELL, KEY, LOCKED, STATE, TYPE, WALL_CELL, cell,
+    BOX,
+    CLOSED,
+    COLOR,
+    CONTENT_COLOR,
+    CONTENT_TYPE,
+    DOOR,
+    EMPTY_CELL,
+    KEY,
+    LOCKED,
+    STATE,
+    TYPE,
+    WALL_CELL,
+    cell,
 )
 from envs.minigrid.core import MiniGridState
 from envs.minigrid.dronesupplier_layout import load_layout

@@ -10,7 +10,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import (
-    BALL, BOX, CLOSED, COLOR_RGB, CONTENT_TYPE, DOOR, EMPTY, FLOOR, GOAL, KEY, LAVA, LOCKED, OPEN, UNSEEN, WALL,
+    BALL,
+    BOX,
+    CLOSED,
+    COLOR_RGB,
+    CONTENT_TYPE,
+    DOOR,
+    EMPTY,
+    FLOOR,
+    GOAL,
+    KEY,
+    LAVA,
+    LOCKED,
+    OPEN,
+    UNSEEN,
+    WALL,
 )
 from envs.minigrid.schema import COLORS, OBJECT_TYPES
 
@@ -49,8 +63,9 @@ def render_text(state, mission: str | None = None, legend: bool = True) -> str:
     carry = s.carrying
     held = "nothing" if int(carry[0]) == EMPTY else f"{COLORS[int(carry[1])]} {OBJECT_TYPES[int(carry[0])]}"
     under = s.grid[ay, ax]
-    lines.append(f"step {int(s.step_count)}  agent ({ax}, {ay}) facing {('east', 'south', 'west', 'north')[int(s.agent_dir)]}"
-                 f"  carrying {held}" + ("" if int(under[0]) == EMPTY else f"  standing on {cell_text(under)}"))
+    facing = ("east", "south", "west", "north")[int(s.agent_dir)]
+    on = "" if int(under[0]) == EMPTY else f"  standing on {cell_text(under)}"
+    lines.append(f"step {int(s.step_count)}  agent ({ax}, {ay}) facing {facing}  carrying {held}{on}")
     if mission:
         lines.append(f"mission: {mission}")
     if legend:

@@ -14,6 +14,7 @@ missing. Task variables come from the mission text through the task space's `Mis
 from __future__ import annotations
 
 import functools
+import multiprocessing
 import os
 import time
 
@@ -100,6 +101,10 @@ class _Codecs:
 def make_env(name: str, spec_data=None):
     """A Farama env for task space `name`; with spec_data (a spec mapping), wrapped by the
     paper's-stack MRBT. Module-level so that vector-env workers can build it."""
+    if multiprocessing.parent_process() is not None:
+        # a vector-env worker: the labeller imports mrbt_jax (and so jax); keep each worker off the
+        # accelerator, or every process would initialise the GPU and claim its memory
+        os.environ.setdefault("JAX_PLATFORMS", "cpu")
     gym, _ = load_minigrid()
     env = gym.make(FARAMA_IDS[name])
     if spec_data is not None:

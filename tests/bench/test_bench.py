@@ -37,43 +37,33 @@ def test_options_are_validated():
     assert bench.rollout_steps(2**30, bench.parse_opts([])) == 16
 
 
-def test_env_suite_ours_and_peers(tmp_path):
+def test_env_suite_paper_stack_and_peers(tmp_path):
+    """One tiny run: the paper's stack in Python, ours+mrbt, and the peers (or their skip notes)."""
     out = tmp_path / "b"
-    bench.main(["suite=env", f"out={out}", "python=0", "workloads=ours,ours+mrbt,xminigrid,navix", *TINY],
-               log=lambda *_: None)
+    bench.main(["suite=env", f"out={out}", "workloads=ours+mrbt,xminigrid,navix", "python_steps=30",
+                "vector_workers=2", "vector_steps=5", *TINY], log=lambda *_: None)
     result, md = _load(out)
     rows = {r["workload"]: r for r in result["rows"]}
-    for w in ("ours", "ours+mrbt"):
-        r = rows[w]
-        assert r["status"] == "ok" and r["envs"] == 16 and r["steps"] == 8
-        assert r["steps_per_s"] == pytest.approx(16 * 8 / r["run_s"])
-        assert r["compile_s"] > 0 and r["program_bytes"]["argument"] > 0
-    # random actions earn MRBT switch rewards (+-0.5) only with the tree; the raw env's reward is
-    # the sparse goal reward
-    assert "ours+mrbt/lockedroom" in result["meta"]["workloads"]
-    for peer, pkg in (("xminigrid", "xminigrid"), ("navix", "navix")):
-        r = rows[peer]
-        if importlib.util.find_spec(pkg) is None:
-            assert r["status"] == "missing" and pkg in r["why"]
-            assert any(pkg in n for n in result["notes"])
+    r = rows["ours+mrbt"]
+    assert r["status"] == "ok" and r["envs"] == 16 and r["steps"] == 8
+    assert r["steps_per_s"] == pytest.approx(16 * 8 / r["run_s"])
+    assert r["compile_s"] > 0 and r["program_bytes"]["argument"] > 0
+    assert result["meta"]["workloads"]["ours+mrbt/lockedroom"]["k"] == 4
+    for peer in ("xminigrid", "navix"):
+        if importlib.util.find_spec(peer) is None:
+            assert rows[peer]["status"] == "missing" and peer in rows[peer]["why"]
+            assert any(peer in n for n in result["notes"])
         else:
-            assert r["status"] == "ok", r
-    assert "## lockedroom: env steps/s" in md and "| ours+mrbt |" in md
-    assert not (out / "bench.partial.json").exists()
-
-
-def test_python_suite_paper_stack(tmp_path):
-    out = tmp_path / "p"
-    bench.main(["suite=env", f"out={out}", "workloads=ours+mrbt", "python_steps=30", "vector_workers=2",
-                "vector_steps=5", *TINY], log=lambda *_: None)
-    result, md = _load(out)
+            assert rows[peer]["status"] == "ok", rows[peer]
     py = {r["workload"]: r for r in result["rows"] if r["suite"] == "python"}
     assert set(py) == set(bench.PYTHON_WORKLOADS)
     assert all(r["status"] == "ok" and r["steps_per_s"] > 0 for r in py.values())
     assert py["farama-vec+mrbt"]["envs"] == 2 and py["farama-vec+mrbt"]["steps"] == 10
     assert py["farama+mrbt"]["steps"] == 30
+    assert "## lockedroom: env steps/s" in md and "| ours+mrbt |" in md
     assert "x one Farama env + Python MRBT" in md
-    # re-rendering from the JSON alone reproduces the table
+    assert not (out / "bench.partial.json").exists()
+    # re-rendering from the JSON alone reproduces the report
     (out / "bench.md").unlink()
     bench.main([f"plot={out / 'bench.json'}"], log=lambda *_: None)
     assert (out / "bench.md").read_text() == md

@@ -19,7 +19,7 @@ def build(name, **kw):
 
 def full_invariant(m, t):
     s = m.states[t]
-    return z3.And(m.invariant(s) + [z3.Implies(m.goal_at[t], s.done)])
+    return z3.And(m.invariant(s) + [z3.Implies(m.goal_at[t], s.done)] + m.history_lemmas(t))
 
 
 @pytest.mark.parametrize("name,kw", MODELS)
@@ -36,10 +36,24 @@ def test_invariant_holds_at_reset(name, kw):
 def test_invariant_is_inductive(name, kw):
     m = build(name, free_start=True, **kw)
     s = z3.SolverFor("QF_FD")
-    s.add(m.constraints)
+    s.add(m.constraints + m.history_lemmas(0))
     assert s.check() == z3.sat
     s.add(z3.Not(full_invariant(m, 1)))
     assert s.check() == z3.unsat, "a step leaves the invariant"
+
+
+def test_lemmas_are_not_vacuous():
+    """The history lemmas constrain something: a LockedRoom state inside a room whose door was
+    never open is allowed by the invariant alone but not with the lemmas."""
+    m = build("lockedroom", free_start=True)
+    s0 = m.states[0]
+    inside, j = m.regions()[0]
+    q = [inside(s0.ax, s0.ay), z3.Not(m.monitors[0]["opened"][j])]
+    s = z3.SolverFor("QF_FD")
+    s.add(m.constraints + q)
+    assert s.check() == z3.sat
+    s.add(m.history_lemmas(0))
+    assert s.check() == z3.unsat
 
 
 def test_a_false_invariant_is_caught():

@@ -11,8 +11,25 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import (
-    BOX, CLOSED, COLOR, CONTENT_COLOR, CONTENT_TYPE, DIR_TO_VEC, DOOR, EMPTY, FORWARD, GOAL, KEY, LEFT, LOCKED,
-    OPEN, PICKUP, RIGHT, STATE, TOGGLE, TYPE,
+    BOX,
+    CLOSED,
+    COLOR,
+    CONTENT_COLOR,
+    CONTENT_TYPE,
+    DIR_TO_VEC,
+    DOOR,
+    EMPTY,
+    FORWARD,
+    GOAL,
+    KEY,
+    LEFT,
+    LOCKED,
+    OPEN,
+    PICKUP,
+    RIGHT,
+    STATE,
+    TOGGLE,
+    TYPE,
 )
 from envs.minigrid.farama import encode_grid, encode_object, state_from_farama
 
@@ -115,23 +132,6 @@ def farama_episode(fenv, rng: np.random.Generator, eps: float = 0.3, draws=None)
     return {k: np.asarray(v) for k, v in rec.items()}
 
 
-def jax_replay(env, state0, actions, draws=None):
-    """Replay actions from state0 with lax.scan; returns the same records as farama_episode."""
-    actions = jnp.asarray(actions, jnp.int32)
-    draws = jnp.ones(actions.shape, jnp.float32) if draws is None else jnp.asarray(draws, jnp.float32)
-    params = env.default_params
-
-    def body(state, xs):
-        a, d = xs
-        obs, state, r, term, trunc, info = env.step_with_draw(state, a, params, d)
-        return state, {"image": obs["image"], "direction": obs["direction"], "agent_pos": state.agent_pos,
-                       "carrying": state.carrying[:3], "reward": r, "terminated": term, "truncated": trunc,
-                       "dropped": info["key_dropped"], "success": info["success"]}
-
-    _, out = jax.lax.scan(body, state0, (actions, draws))
-    return jax.tree.map(np.asarray, out)
-
-
 def assert_same(far, jx, where=""):
     n = len(far["action"])
     for k in ("image", "direction", "agent_pos", "carrying", "terminated", "truncated", "dropped"):
@@ -170,8 +170,8 @@ def run_parity(env, make_farama, seeds, eps=(0.1, 0.3, 1.0), draws_fn=None):
     for i, f in enumerate(fars):
         actions[i, :len(f["action"])] = f["action"]
     batch = jax.tree.map(lambda *xs: jnp.stack(xs), *states)
-    replay = jax.jit(jax.vmap(lambda s, a, d: _replay_traced(env, s, a, d)))
-    out = jax.tree.map(np.asarray, replay(batch, jnp.asarray(actions), jnp.asarray(np.stack(draws_all))))
+    out = _replay_fn(env)(batch, jnp.asarray(actions), jnp.asarray(np.stack(draws_all)), env.default_params)
+    out = jax.tree.map(np.asarray, out)
     jxs = []
     for i, (seed, f) in enumerate(zip(seeds, fars)):
         jx = {k: v[i] for k, v in out.items()}
@@ -182,9 +182,20 @@ def run_parity(env, make_farama, seeds, eps=(0.1, 0.3, 1.0), draws_fn=None):
     return fars, jxs
 
 
-def _replay_traced(env, state0, actions, draws):
-    params = env.default_params
+_REPLAY_CACHE = {}
 
+
+def _replay_fn(env):
+    """One compiled replay per env class and grid size: envs that differ only in their params
+    (deterministic / stochastic, max_steps) share it, which keeps the test run short."""
+    key = (type(env), env.width, env.height)
+    if key not in _REPLAY_CACHE:
+        _REPLAY_CACHE[key] = jax.jit(jax.vmap(lambda s, a, d, p: _replay_traced(env, s, a, d, p),
+                                              in_axes=(0, 0, 0, None)))
+    return _REPLAY_CACHE[key]
+
+
+def _replay_traced(env, state0, actions, draws, params):
     def body(state, xs):
         a, d = xs
         obs, state, r, term, trunc, info = env.step_with_draw(state, a, params, d)

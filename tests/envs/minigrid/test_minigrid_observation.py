@@ -3,13 +3,13 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+from mg_helpers import import_and_compare
 from minigrid.core.grid import Grid
 from minigrid.core.world_object import Ball, Box, Door, Goal, Key, Wall
 
 from envs.minigrid.doorkey import DoorKey
 from envs.minigrid.farama import encode_object, state_from_farama
 from envs.minigrid.observation import visibility
-from mg_helpers import import_and_compare
 
 
 def _random_object(rng):

@@ -4,6 +4,7 @@ image, direction, agent position, carried object, reward (1e-6), terminated and 
 
 import numpy as np
 import pytest
+from mg_helpers import run_parity
 from minigrid.envs.doorkey import DoorKeyEnv
 from minigrid.envs.lockedroom import LockedRoomEnv
 
@@ -12,7 +13,6 @@ from envs.minigrid.dronesupplier import DroneSupplier
 from envs.minigrid.farama import StochasticKeyDrop
 from envs.minigrid.farama_dronesupplier import DroneSupplierEnv
 from envs.minigrid.lockedroom import LockedRoom
-from mg_helpers import run_parity
 
 
 def _coverage(fars):
@@ -25,7 +25,7 @@ def _coverage(fars):
     }
 
 
-@pytest.mark.parametrize("size,n", [(5, 40), (6, 30), (8, 20), (16, 12)])
+@pytest.mark.parametrize("size,n", [(5, 40), (16, 12)])
 def test_doorkey_step_parity(size, n):
     env = DoorKey(size=size)
     fars, jxs = run_parity(env, lambda: DoorKeyEnv(size=size, max_steps=env.max_steps), range(n))
@@ -61,11 +61,11 @@ def _uniform_draws(seed, horizon):
     return np.random.default_rng(seed + 31337).random(horizon)
 
 
-@pytest.mark.parametrize("name", ["doorkey6", "lockedroom", "dronesupplier"])
+@pytest.mark.parametrize("name", ["doorkey5", "lockedroom", "dronesupplier"])
 def test_stochastic_step_parity_with_injected_draws(name):
     """Both implementations drop the carried object by the same rule given the same draws."""
-    if name == "doorkey6":
-        env, make, n = DoorKey(size=6, stochastic=True), lambda: DoorKeyEnv(size=6, max_steps=360), 30
+    if name == "doorkey5":
+        env, make, n = DoorKey(size=5, stochastic=True), lambda: DoorKeyEnv(size=5, max_steps=250), 30
     elif name == "lockedroom":
         env, make, n = LockedRoom(stochastic=True), LockedRoomEnv, 20
     else:
@@ -90,7 +90,7 @@ def test_stochastic_step_parity_sweep():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("size,n", [(5, 300), (6, 300), (8, 200), (16, 100)])
+@pytest.mark.parametrize("size,n", [(5, 300), (6, 300), (7, 200), (8, 200), (12, 100), (16, 100)])
 def test_doorkey_step_parity_sweep(size, n):
     env = DoorKey(size=size)
     for eps in (0.1, 0.5, 1.0):

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from mg_helpers import expert_action
 from minigrid.core.constants import COLOR_TO_IDX, DIR_TO_VEC, OBJECT_TO_IDX
 from minigrid.envs.doorkey import DoorKeyEnv
 from minigrid.envs.lockedroom import LockedRoomEnv
@@ -11,11 +12,9 @@ from minigrid.envs.lockedroom import LockedRoomEnv
 from envs.minigrid.constants import KEY, LOCKED
 from envs.minigrid.doorkey import DoorKey
 from envs.minigrid.dronesupplier import DroneSupplier
-from envs.minigrid.farama import state_from_farama
+from envs.minigrid.farama import encode_grid, encode_object, state_from_farama
 from envs.minigrid.farama_dronesupplier import DroneSupplierEnv
 from envs.minigrid.lockedroom import LockedRoom
-from mg_helpers import expert_action
-from envs.minigrid.farama import encode_grid, encode_object
 
 
 def farama_predicates(u):

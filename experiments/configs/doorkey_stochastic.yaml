@@ -1,0 +1,10 @@
+# MiniGrid-DoorKey-16x16, 500 steps per episode (k=3 subtasks); stochastic (p=0.05 key drop / gripper opens) dynamics.
+# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/doorkey.yaml.
+env: doorkey
+stochastic: true
+total_steps: 1000000
+ablation: mrbt
+seeds: auto        # gpu_seeds on an accelerator, cpu_seeds on the CPU
+gpu_seeds: 4
+cpu_seeds: 2
+preset: fast

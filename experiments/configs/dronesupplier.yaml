@@ -1,0 +1,10 @@
+# DroneSupplier 24x24, 500 steps per episode (k=3 subtasks); deterministic dynamics.
+# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/dronesupplier.yaml.
+env: dronesupplier
+stochastic: false
+total_steps: 2000000
+ablation: mrbt
+seeds: auto        # gpu_seeds on an accelerator, cpu_seeds on the CPU
+gpu_seeds: 4
+cpu_seeds: 2
+preset: fast

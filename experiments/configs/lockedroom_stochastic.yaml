@@ -1,0 +1,10 @@
+# MiniGrid-LockedRoom 19x19, 190 steps per episode (k=4 subtasks, 36 task variants); stochastic (p=0.05 key drop / gripper opens) dynamics.
+# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/lockedroom.yaml.
+env: lockedroom
+stochastic: true
+total_steps: 2000000
+ablation: mrbt
+seeds: auto        # gpu_seeds on an accelerator, cpu_seeds on the CPU
+gpu_seeds: 4
+cpu_seeds: 2
+preset: fast

@@ -1,0 +1,10 @@
+# Fetch PickAndPlace (MJX), 100 steps per episode (k=2 subtasks); stochastic (p=0.05 key drop / gripper opens) dynamics.
+# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/pickandplace.yaml.
+env: pickandplace
+stochastic: true
+total_steps: 5000000
+ablation: mrbt
+seeds: auto        # gpu_seeds on an accelerator, cpu_seeds on the CPU
+gpu_seeds: 4
+cpu_seeds: 2
+preset: fast
