@@ -161,6 +161,7 @@ def _compose(xp, grid, agent_pos, agent_dir, tiles, agent, highlight):
     return img.transpose(0, 2, 1, 3, 4).reshape(h * size, w * size, 3)
 
 
+@jax.jit
 def _highlight(state):
     from envs.minigrid.observation import see_through, view_cells, view_coords, visibility
 

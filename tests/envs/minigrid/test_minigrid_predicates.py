@@ -121,9 +121,9 @@ def test_occlusion_on_open_door_and_goal():
 
 def test_task_variables_describe_the_layout():
     lr = LockedRoom()
-    st = jax.vmap(lr.generate)(jax.random.split(jax.random.key(0), 200))
-    preds = jax.vmap(lr.predicates)(st)
-    task = jax.vmap(lr.task)(st)
+    st = jax.jit(jax.vmap(lr.generate))(jax.random.split(jax.random.key(0), 200))
+    preds = jax.tree.map(np.asarray, jax.jit(jax.vmap(lr.predicates))(st))
+    task = jax.tree.map(np.asarray, jax.vmap(lr.task)(st))
     for i in range(200):
         kc, rc, dc = (int(task[k][i]) for k in ("key_color", "room_color", "door_color"))
         assert kc == dc and kc != rc
@@ -132,9 +132,9 @@ def test_task_variables_describe_the_layout():
         rx, ry = (int(v) for v in preds["door_pos"][i, rc])
         assert (kx < 7) == (rx == 7) and abs(ky - ry) <= 3  # the key is inside the room behind door rc
     ds = DroneSupplier()
-    st = jax.vmap(ds.generate)(jax.random.split(jax.random.key(1), 200))
-    preds = jax.vmap(ds.predicates)(st)
-    task = jax.vmap(ds.task)(st)
+    st = jax.jit(jax.vmap(ds.generate))(jax.random.split(jax.random.key(1), 200))
+    preds = jax.tree.map(np.asarray, jax.jit(jax.vmap(ds.predicates))(st))
+    task = jax.tree.map(np.asarray, jax.vmap(ds.task)(st))
     for i in range(200):
         bc, kc, dc = (int(task[k][i]) for k in ("box_color", "key_color", "door_color"))
         assert kc == dc

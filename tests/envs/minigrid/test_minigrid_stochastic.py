@@ -10,7 +10,7 @@ from envs.minigrid.env import DROP_PROB
 
 
 def _carrying_states(env, n, seed=0):
-    st = jax.vmap(env.generate)(jax.random.split(jax.random.key(seed), n))
+    st = jax.jit(jax.vmap(env.generate))(jax.random.split(jax.random.key(seed), n))
     return st.replace(carrying=jnp.broadcast_to(jnp.asarray(cell(KEY, YELLOW)), st.carrying.shape))
 
 
@@ -36,7 +36,7 @@ def test_no_drop_on_toggle_or_when_deterministic():
     n = 2000
     env = DoorKey(size=8, stochastic=True)
     st = _carrying_states(env, n)
-    step = jax.vmap(env.step_with_draw, in_axes=(0, None, None, None))
+    step = jax.jit(jax.vmap(env.step_with_draw, in_axes=(0, None, None, None)))
     _, _, _, _, _, info = step(st, TOGGLE, env.default_params, 0.0)  # draw 0 < p would drop, toggle forbids
     assert not np.any(np.asarray(info["key_dropped"]))
     det = DoorKey(size=8)
