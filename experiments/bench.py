@@ -6,7 +6,7 @@
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
         [train_budget_s=0]
-    python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png
+    python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png from it
 
 Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside lax.scan):
 - env, JAX workloads at 2^min_log2 .. 2^max_log2 parallel envs (or the explicit log2s list):
@@ -606,14 +606,19 @@ def render_plot(result, path) -> str | None:
     return None
 
 
-def write_reports(result, out: Path, log):
+def write_reports(result, out: Path, log, stem="bench", write_json=True):
+    """<stem>.json (unless redrawing from it), <stem>.md and, with matplotlib, <stem>.png."""
     out.mkdir(parents=True, exist_ok=True)
-    note = render_plot(result, out / "bench.png")
-    if note and note not in result["notes"]:
+    note = render_plot(result, out / f"{stem}.png")
+    if note and write_json and note not in result["notes"]:
         result["notes"].append(note)
-    (out / "bench.json").write_text(json.dumps(result, indent=2, default=str))
-    (out / "bench.md").write_text(render_markdown(result))
-    log(f"wrote {out / 'bench.json'}, {out / 'bench.md'}" + ("" if note else f", {out / 'bench.png'}"))
+    written = []
+    if write_json:
+        (out / f"{stem}.json").write_text(json.dumps(result, indent=2, default=str))
+        written.append(out / f"{stem}.json")
+    (out / f"{stem}.md").write_text(render_markdown(result))
+    written += [out / f"{stem}.md"] + ([] if note else [out / f"{stem}.png"])
+    log("wrote " + ", ".join(map(str, written)) + (f" ({note})" if note else ""))
 
 
 # -- main ---------------------------------------------------------------------------------------
@@ -624,7 +629,7 @@ def main(argv=None, log=print):
     if opts["plot"]:
         path = Path(opts["plot"])
         result = json.loads(path.read_text())
-        write_reports(result, path.parent, log)
+        write_reports(result, path.parent, log, stem=path.stem, write_json=False)
         return result
     if opts["device"] == "cpu":
         os.environ.setdefault("JAX_PLATFORMS", "cpu")

@@ -2,7 +2,7 @@
 with Farama minigrid measured in the same run as the baseline.
 
     python -m experiments.bench_env --out results/bench_env [--envs doorkey,lockedroom,dronesupplier]
-        [--min-log2 8] [--max-log2 16] [--total-steps 2097152] [--repeats 3] [--farama-seconds 5]
+        [--min-log2 8] [--max-log2 16] [--log2-step 1] [--total-steps 2097152] [--repeats 3] [--farama-seconds 5]
         [--stochastic]
 
 Each JAX measurement runs `total_steps / num_envs` steps (at least 8) of a jitted lax.scan over a
@@ -133,6 +133,7 @@ def main(argv=None):
     ap.add_argument("--envs", default="doorkey,lockedroom,dronesupplier")
     ap.add_argument("--min-log2", type=int, default=8)
     ap.add_argument("--max-log2", type=int, default=16)
+    ap.add_argument("--log2-step", type=int, default=1, help="stride between the measured powers of two")
     ap.add_argument("--total-steps", type=int, default=1 << 21, help="env steps per timed call (split over envs)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--farama-seconds", type=float, default=5.0)
@@ -154,7 +155,7 @@ def main(argv=None):
         print(f"farama {name}: {res['farama'][name]['steps_per_s']:,.0f} steps/s", flush=True)
         env = envs.make(name, stochastic=args.stochastic)
         res["jax"][name] = []
-        for k in range(args.min_log2, args.max_log2 + 1):
+        for k in range(args.min_log2, args.max_log2 + 1, max(1, args.log2_step)):
             n = 1 << k
             steps = max(8, args.total_steps // n)
             r = time_jax(env, n, steps, args.repeats)

@@ -17,8 +17,10 @@ import orbax.checkpoint as ocp
 
 
 def _leaves_dict(tree) -> dict:
+    # orbax refuses zero-size arrays (e.g. the empty state of an unused tree): those are rebuilt
+    # from the abstract state on restore
     leaves = jax.tree_util.tree_leaves(tree)
-    return {f"leaf_{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
+    return {f"leaf_{i:04d}": np.asarray(x) for i, x in enumerate(leaves) if np.size(x) > 0}
 
 
 def save(run_dir: Path, updates_done: int, runner_state, metrics: dict[str, np.ndarray]) -> Path:
@@ -40,10 +42,12 @@ def latest(run_dir: Path) -> tuple[int, Path] | None:
 def restore(step_dir: Path, abstract_state) -> tuple[object, dict[str, np.ndarray]]:
     """abstract_state: a pytree with the structure, shapes and dtypes of the saved state."""
     leaves, treedef = jax.tree_util.tree_flatten(abstract_state)
-    target = {f"leaf_{i:04d}": np.zeros(x.shape, x.dtype) for i, x in enumerate(leaves)}
+    target = {f"leaf_{i:04d}": np.zeros(x.shape, x.dtype) for i, x in enumerate(leaves) if np.prod(x.shape) > 0}
     ckpt = ocp.StandardCheckpointer()
     got = ckpt.restore(Path(step_dir).absolute() / "state", target)
-    restored = jax.tree_util.tree_unflatten(treedef, [np.asarray(got[k]) for k in sorted(target)])
+    restored = jax.tree_util.tree_unflatten(treedef, [
+        np.asarray(got[f"leaf_{i:04d}"]) if np.prod(x.shape) > 0 else np.zeros(x.shape, x.dtype)
+        for i, x in enumerate(leaves)])
     with np.load(Path(step_dir) / "metrics.npz") as f:
         metrics = {k: f[k] for k in f.files}
     return restored, metrics

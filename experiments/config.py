@@ -61,6 +61,11 @@ def valid_keys() -> list[str]:
 
 
 def _parse_value(text: str):
+    for number in (int, float):  # YAML 1.1 reads "1e-3" as a string
+        try:
+            return number(text)
+        except ValueError:
+            pass
     try:
         return yaml.safe_load(text) if text != "" else ""
     except yaml.YAMLError:

@@ -17,6 +17,7 @@ caveat): they test in-distribution behaviour of one policy.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -105,40 +106,52 @@ def _as_np(preds) -> dict:
     return {k: np.asarray(v) for k, v in preds.items()}
 
 
+@functools.lru_cache(maxsize=8)
+def _expander(env):
+    """Jitted step of a batch of states under every action (cached per env: compile once)."""
+    import jax
+
+    one = lambda s, a: env.step(jax.random.PRNGKey(0), s, a, env.default_params)  # noqa: E731
+    return jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, None)))
+
+
 def expert_plan(env, state, max_depth: int = 200, max_states: int = 200_000):
     """Shortest action sequence to the task goal by breadth-first search over the environment's
-    own (deterministic) step function; None if none within the limits."""
+    own (deterministic) step function, one batched step per depth; None if none within limits."""
     import jax
     import jax.numpy as jnp
 
-    batched = jax.jit(jax.vmap(lambda s, a: env.step(jax.random.PRNGKey(0), s, a, env.default_params),
-                               in_axes=(None, 0)))
     acts = jnp.arange(env.num_actions, dtype=jnp.int32)
+    expand = _expander(env)
 
-    def key_of(s):
-        return (np.asarray(s.grid).tobytes(), tuple(np.asarray(s.agent_pos)), int(s.agent_dir),
-                np.asarray(s.carrying).tobytes())
+    def keys(s):
+        g, p, d, c = (np.asarray(x) for x in (s.grid, s.agent_pos, s.agent_dir, s.carrying))
+        return [(g[i].tobytes(), tuple(p[i]), int(d[i]), c[i].tobytes()) for i in range(len(d))]
 
-    frontier = [(state, [])]
-    seen = {key_of(state)}
+    frontier = jax.tree_util.tree_map(lambda x: x[None], state)
+    plans = [[]]
+    seen = set(keys(frontier))
     for _ in range(max_depth):
-        nxt = []
-        for s, plan in frontier:
-            _, ns, _, term, _, info = batched(s, acts)
-            for a in range(env.num_actions):
-                child = jax.tree_util.tree_map(lambda x: x[a], ns)
-                if bool(info["success"][a]):
-                    return plan + [a]
-                k = key_of(child)
-                if k in seen:
-                    continue
-                seen.add(k)
-                nxt.append((child, plan + [a]))
-                if len(seen) > max_states:
-                    return None
-        frontier = nxt
-        if not frontier:
+        _, ns, _, _, _, info = expand(frontier, acts)
+        succ = np.asarray(info["success"])[: len(plans)]
+        hit = np.argwhere(succ)
+        if len(hit):
+            i, a = hit[0]
+            return plans[i] + [int(a)]
+        flat = jax.tree_util.tree_map(lambda x: x.reshape((x.shape[0] * x.shape[1],) + x.shape[2:]), ns)
+        keep, new_plans = [], []
+        for k, key in enumerate(keys(flat)[: len(plans) * env.num_actions]):
+            if key not in seen:
+                seen.add(key)
+                keep.append(k)
+                new_plans.append(plans[k // env.num_actions] + [k % env.num_actions])
+        if not keep or len(seen) > max_states:
             return None
+        # pad the frontier to a power of two so the batched step compiles only ~log2(n) times
+        size = 1 << (len(keep) - 1).bit_length()
+        idx = jnp.asarray(keep + [keep[0]] * (size - len(keep)))
+        frontier = jax.tree_util.tree_map(lambda x: x[idx], flat)
+        plans = new_plans
     return None
 
 

@@ -149,7 +149,7 @@ class Checker:
                 r = self._check(deadline)
                 if r == z3.sat:
                     mdl = self.solver.model()
-                    first = first or mdl
+                    first = mdl if first is None else first
                     found += 1
                     self.solver.add(self._blocking(mdl))
                 elif r == z3.unsat:

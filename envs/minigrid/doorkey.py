@@ -3,7 +3,8 @@ key lies left of it, the goal is in the bottom-right corner.
 
 Generator (same distribution as minigrid's `_gen_grid`): split column uniform in [2, n-3]; agent
 uniform on the free cells left of the split with a uniform direction; door row uniform in
-[1, n-3]; key uniform on the free cells left of the split other than the agent's.
+[1, n-3]; key uniform on the free cells left of the split other than the agent's (those free
+cells are the rectangle x in [1, split-1], y in [1, n-2], so no masks are needed).
 Sizes 5..16 as minigrid's DoorKey-5x5 ... 16x16. Max steps 10 n^2 as minigrid, except size 16,
 which uses the paper's 500.
 """
@@ -16,7 +17,7 @@ import jax.numpy as jnp
 from envs.minigrid.constants import DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, WALL_CELL, YELLOW, cell
 from envs.minigrid.core import MiniGridState
 from envs.minigrid.env import MiniGridEnv
-from envs.minigrid.sampling import free_cells, rect_mask, sample_cell, set_cell, walled_grid
+from envs.minigrid.sampling import set_cell, walled_grid
 from envs.minigrid.schema import ACTIONS, AT_GOAL, DOORKEY, minigrid_schema
 from mrbt_jax.schema import TaskSpace, get_task_space, register_task_space
 
@@ -56,12 +57,17 @@ class DoorKey(MiniGridEnv):
         split = jax.random.randint(k_split, (), 2, n - 2)
         xs = jnp.arange(n)[None, :]
         grid = jnp.where((xs == split)[..., None], jnp.asarray(WALL_CELL), jnp.asarray(self._base))
-        left = rect_mask(n, n, 0, 0, split, n)
-        agent_pos = sample_cell(k_agent, free_cells(grid) & left)
+        # left of the split, the free cells are exactly x in [1, split-1], y in [1, n-2]: sample the
+        # agent uniformly there, then the key uniformly among the same cells minus the agent's
+        width, height = split - 1, n - 2
+        a = jax.random.randint(k_agent, (), 0, width * height)
+        agent_pos = jnp.stack([1 + a % width, 1 + a // width]).astype(jnp.int32)
         agent_dir = jax.random.randint(k_dir, (), 0, 4)
         door_y = jax.random.randint(k_door, (), 1, n - 2)
         grid = set_cell(grid, jnp.stack([split, door_y]), cell(DOOR, YELLOW, LOCKED))
-        key_pos = sample_cell(k_key, free_cells(grid, agent_pos) & left)
+        k = jax.random.randint(k_key, (), 0, width * height - 1)
+        k = k + (k >= a)  # skip the agent's cell
+        key_pos = jnp.stack([1 + k % width, 1 + k // width]).astype(jnp.int32)
         grid = set_cell(grid, key_pos, cell(KEY, YELLOW))
         task_vars = jnp.zeros((0,), jnp.int32)
         return MiniGridState(grid=grid, agent_pos=agent_pos.astype(jnp.int32),

@@ -18,7 +18,7 @@ import numpy as np
 from envs.minigrid.constants import CLOSED, COLOR, DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, STATE, TYPE, WALL_CELL
 from envs.minigrid.core import MiniGridState
 from envs.minigrid.env import MiniGridEnv
-from envs.minigrid.sampling import free_cells, rect_mask, sample_cell, set_cell
+from envs.minigrid.sampling import set_cell
 from envs.minigrid.schema import LOCKEDROOM
 
 SIZE = 19
@@ -53,14 +53,19 @@ class LockedRoom(MiniGridEnv):
         self._room_w, self._room_h = self._lwall + 1, SIZE // 3 + 1
         super().__init__(stochastic=stochastic, max_steps=max_steps)
 
-    def _room_interior(self, room):
+    def _interior_cell(self, key, room):
+        """Uniform cell of a room's interior (minigrid's rand_pos bounds: x in [top+1, top+w-1),
+        y in [top+1, top+h-1)). Every interior cell is free when it is drawn (the goal and the key
+        lie in different rooms), so no rejection is needed."""
         top = jnp.asarray(self._tops)[room]
-        return rect_mask(SIZE, SIZE, top[0] + 1, top[1] + 1, top[0] + self._room_w - 1, top[1] + self._room_h - 1)
+        kx, ky = jax.random.split(key)
+        return jnp.stack([top[0] + 1 + jax.random.randint(kx, (), 0, self._room_w - 2),
+                          top[1] + 1 + jax.random.randint(ky, (), 0, self._room_h - 2)]).astype(jnp.int32)
 
     def generate(self, key) -> MiniGridState:
         k_locked, k_goal, k_perm, k_room, k_key, k_agent, k_dir = jax.random.split(key, 7)
         locked = jax.random.randint(k_locked, (), 0, 6)
-        goal_pos = sample_cell(k_goal, self._room_interior(locked))
+        goal_pos = self._interior_cell(k_goal, locked)
         colors = jax.random.permutation(k_perm, 6).astype(jnp.int32)  # colour of room i's door
         doors = jnp.asarray(self._doors)
         grid = jnp.asarray(self._base)
@@ -72,11 +77,14 @@ class LockedRoom(MiniGridEnv):
         grid = set_cell(grid, goal_pos, GOAL_CELL)
         k = jax.random.randint(k_room, (), 0, 5)
         key_room = k + (k >= locked)  # uniform among the other five rooms
-        key_pos = sample_cell(k_key, self._room_interior(key_room))
+        key_pos = self._interior_cell(k_key, key_room)
         key_cell = jnp.asarray(EMPTY_CELL).at[TYPE].set(KEY).at[COLOR].set(colors[locked].astype(jnp.uint8))
         grid = set_cell(grid, key_pos, key_cell)
-        hallway = rect_mask(SIZE, SIZE, self._lwall, 0, self._rwall, SIZE)
-        agent_pos = sample_cell(k_agent, free_cells(grid) & hallway)
+        # the hallway's free cells are exactly x in (lwall, rwall), y in [1, size-2]: the doors sit in
+        # the hallway walls, nothing is placed inside it
+        ka, kb = jax.random.split(k_agent)
+        agent_pos = jnp.stack([self._lwall + 1 + jax.random.randint(ka, (), 0, self._rwall - self._lwall - 1),
+                               1 + jax.random.randint(kb, (), 0, SIZE - 2)]).astype(jnp.int32)
         agent_dir = jax.random.randint(k_dir, (), 0, 4).astype(jnp.int32)
         task_vars = jnp.stack([colors[locked], colors[key_room], colors[locked]]).astype(jnp.int32)
         return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=agent_dir, carrying=jnp.asarray(EMPTY_CELL),

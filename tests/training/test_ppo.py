@@ -144,7 +144,7 @@ def test_short_training_learns_and_is_deterministic():
         np.testing.assert_array_equal(np.asarray(m[k]), np.asarray(m2[k]))
 
 
-def test_chunked_run_equals_one_run_and_seeds_vmap():
+def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     env = _corridor_env("rbt")
     cfg = ppo.make_config("fast", **{**SMALL, "total_steps": 16 * 64 * 4})
     trainer = ppo.make_trainer(cfg, env)
@@ -152,6 +152,12 @@ def test_chunked_run_equals_one_run_and_seeds_vmap():
     rs0 = trainer.init(jax.random.key(3))
     full, m_full = run(rs0, None, 4)
     half, m_a = run(rs0, None, 2)
+    # through an orbax checkpoint, as experiments.run resume does
+    from experiments import checkpoint
+    checkpoint.save(tmp_path, 2, half, {k: np.asarray(v) for k, v in m_a.items()})
+    step, step_dir = checkpoint.latest(tmp_path)
+    assert step == 2
+    half, _ = checkpoint.restore(step_dir, jax.eval_shape(lambda: rs0))
     half, m_b = run(half, None, 2)
     for a, b in zip(jax.tree_util.tree_leaves(full), jax.tree_util.tree_leaves(half)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -146,7 +146,8 @@ CASES = {
 }
 
 
-SLOW = {"carrying the key", "door open or key", "door closed (wrong completion)", "too tight proximity"}
+SLOW = {"carrying the key", "door open or key", "door closed (wrong completion)", "too tight proximity",
+        "constant true"}
 
 
 @pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW else c for c in CASES])

@@ -10,6 +10,8 @@ from mrbt_jax.spec import load_spec
 from verify.demonstrations import check_demonstrations, derive_masks, jax_rollouts
 from verify.specs import SubtaskFormulas
 
+pytestmark = pytest.mark.slow  # the BFS expert steps the JAX env ~1e4 times (about 1-2 min on 2 cores)
+
 
 @pytest.fixture(scope="module")
 def demos():

@@ -35,7 +35,8 @@ def front_is(m: mm.MiniGridModel, t: int, kind: str):
 EVENT_KINDS = ("wall", "goal", "key", "open door", "closed door", "locked door", "empty")
 
 
-@pytest.mark.parametrize("action", range(7))
+@pytest.mark.parametrize("action", [mm.FORWARD, mm.PICKUP, mm.DROP, mm.TOGGLE] +
+                         [pytest.param(a, marks=pytest.mark.slow) for a in (mm.LEFT, mm.RIGHT, mm.DONE)])
 def test_every_action_on_every_front_cell_replays_in_farama(action):
     """Z3 trajectories that apply `action` to each kind of front cell, carrying or not, replay
     identically in Farama (DoorKey 6x6 covers walls, goal, key, all door states)."""

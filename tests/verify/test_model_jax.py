@@ -10,7 +10,7 @@ import pytest
 import z3
 
 import envs
-from envs.minigrid.constants import BOX, CONTENT_TYPE, DOOR, EMPTY, GOAL, KEY, STATE, TYPE, COLOR
+from envs.minigrid.constants import BOX, COLOR, CONTENT_TYPE, DOOR, EMPTY, GOAL, KEY, STATE, TYPE
 from envs.minigrid.core import MiniGridState
 from envs.minigrid.farama import encode_grid
 from envs.minigrid.schema import COLORS, DOOR_STATES
@@ -84,7 +84,10 @@ def jax_static(m: mm.MiniGridModel, env, st0: MiniGridState, d0: dict) -> list:
     return c
 
 
-@pytest.mark.parametrize("name,seeds", [("doorkey", range(3)), ("lockedroom", range(2)), ("dronesupplier", range(1))])
+@pytest.mark.parametrize("name,seeds", [("doorkey", range(1)),
+                                        pytest.param("doorkey", range(1, 4), marks=pytest.mark.slow),
+                                        pytest.param("lockedroom", range(2), marks=pytest.mark.slow),
+                                        pytest.param("dronesupplier", range(2), marks=pytest.mark.slow)])
 def test_random_jax_trajectories_satisfy_model(name, seeds):
     env = envs.make(name)
     params = env.default_params
@@ -116,7 +119,7 @@ def test_random_jax_trajectories_satisfy_model(name, seeds):
         assert r2 == z3.unsat
 
 
-@pytest.mark.parametrize("name", ["doorkey", "lockedroom", "dronesupplier"])
+@pytest.mark.parametrize("name", ["doorkey", "lockedroom", pytest.param("dronesupplier", marks=pytest.mark.slow)])
 def test_z3_witnesses_replay_in_jax(name):
     env = envs.make(name)
     params = env.default_params

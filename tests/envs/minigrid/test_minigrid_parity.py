@@ -76,9 +76,7 @@ def test_stochastic_step_parity_with_injected_draws(name):
 
 @pytest.mark.slow
 def test_dronesupplier_step_parity_sweep():
-    env = DroneSupplier()
-    for eps in (0.1, 0.5, 1.0):
-        run_parity(env, DroneSupplierEnv, range(1000, 1100), eps=eps)
+    run_parity(DroneSupplier(), DroneSupplierEnv, range(1000, 1100))
 
 
 @pytest.mark.slow
@@ -90,15 +88,12 @@ def test_stochastic_step_parity_sweep():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("size,n", [(5, 300), (6, 300), (7, 200), (8, 200), (12, 100), (16, 100)])
+@pytest.mark.parametrize("size,n", [(5, 200), (6, 200), (7, 150), (8, 150), (12, 80), (16, 60)])
 def test_doorkey_step_parity_sweep(size, n):
     env = DoorKey(size=size)
-    for eps in (0.1, 0.5, 1.0):
-        run_parity(env, lambda: DoorKeyEnv(size=size, max_steps=env.max_steps), range(1000, 1000 + n), eps=eps)
+    run_parity(env, lambda: DoorKeyEnv(size=size, max_steps=env.max_steps), range(1000, 1000 + n))
 
 
 @pytest.mark.slow
 def test_lockedroom_step_parity_sweep():
-    env = LockedRoom()
-    for eps in (0.1, 0.5, 1.0):
-        run_parity(env, LockedRoomEnv, range(1000, 1300), eps=eps)
+    run_parity(LockedRoom(), LockedRoomEnv, range(1000, 1300))

@@ -58,13 +58,14 @@ def test_drop_goes_to_first_free_neighbour_east_south_west_north():
     grid[1:5, 1:5] = cell(EMPTY)
     st = st.replace(agent_pos=jnp.array([2, 2], jnp.int32))
     wall = cell(2, 5)
+    step = jax.jit(env.step_with_draw)
     for blocked, expect in [((), (3, 2)), (((3, 2),), (2, 3)), (((3, 2), (2, 3)), (1, 2)),
                             (((3, 2), (2, 3), (1, 2)), (2, 1)), (((3, 2), (2, 3), (1, 2), (2, 1)), None)]:
         g = grid.copy()
         for x, y in blocked:
             g[y, x] = wall
         s = st.replace(grid=jnp.asarray(g))
-        _, new, _, _, _, info = env.step_with_draw(s, LEFT, env.default_params, 0.01)
+        _, new, _, _, _, info = step(s, LEFT, env.default_params, 0.01)
         if expect is None:
             assert not bool(info["key_dropped"]) and int(new.carrying[TYPE]) == KEY
         else:

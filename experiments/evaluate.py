@@ -1,0 +1,113 @@
+"""Replay trained policies of a run folder: success over N episodes per run, and a GIF.
+
+    python -m experiments.evaluate run=results/<folder> [episodes=100] [masks=run|mrbt|none]
+                                   [greedy=false] [gif=true] [gif_run=0] [seed=0]
+
+masks=run applies each policy's training-time masks (MRBT masks for mrbt runs, none otherwise);
+masks=mrbt gives every policy the MRBT's masks at deployment (the paper's transfer study);
+masks=none evaluates without masks. Writes eval_<masks>.json (and eval_<masks>.gif) in the folder.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import yaml
+
+from experiments import checkpoint
+from experiments.config import parse_overrides
+from experiments.study import build_study, load_run_spec
+from mrbt_jax import ppo
+from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+
+KEYS = {"run", "episodes", "masks", "greedy", "gif", "gif_run", "seed"}
+
+
+def _restore(study, run_dir: Path):
+    found = checkpoint.latest(run_dir)
+    if found is None:
+        raise SystemExit(f"error: {run_dir} has no checkpoint")
+    abstract = jax.eval_shape(lambda k, p: jax.vmap(study.trainer.init, in_axes=(0, study.params_axes))(k, p),
+                              study.keys(), study.params)
+    rs, _ = checkpoint.restore(found[1], abstract)
+    return rs, found[0]
+
+
+def deployment_env(study, masks: str):
+    """(env, trainer, params, axes) used at deployment for the chosen mask policy."""
+    if masks == "run":
+        return study.env, study.trainer, study.params, study.params_axes
+    spec = None
+    if masks == "mrbt":
+        spec, _ = load_run_spec(study.cfg, study.base_env.task_space.name)
+    env = AutoReset(MRBTWrapper(study.base_env, spec, "mrbt" if masks == "mrbt" else "task"))
+    return env, ppo.make_trainer(study.ppo_cfg, env), env.default_params, None
+
+
+def write_gif(path: Path, env, trainer, params, env_params, key, max_steps: int, greedy: bool):
+    from envs.minigrid.render import render_rgb, write_gif as _write
+
+    step = jax.jit(env.env.step)  # no auto-reset: the GIF ends with the episode
+    act = jax.jit(lambda p, o, k: trainer.policy(p, jax.tree_util.tree_map(lambda x: x[None], o), k, greedy)[0])
+    key, k0 = jax.random.split(key)
+    obs, state = jax.jit(env.reset)(k0, env_params)
+    frames = [render_rgb(state.env_state)]
+    success = False
+    for _ in range(max_steps):
+        key, ka, ks = jax.random.split(key, 3)
+        inner_obs, inner_state, _, term, trunc, info = step(ks, state, act(params, obs, ka), env_params)
+        frames.append(render_rgb(inner_state.env_state))
+        if bool(term) or bool(trunc):
+            success = bool(info["success"])
+            break
+        obs, state = inner_obs, inner_state
+    _write(path, frames)
+    return success, len(frames) - 1
+
+
+def main(argv=None):
+    args = dict(parse_overrides(sys.argv[1:] if argv is None else argv))
+    unknown = set(args) - KEYS
+    if unknown or "run" not in args:
+        raise SystemExit(f"usage: python -m experiments.evaluate run=<folder> [episodes=100] [masks=run|mrbt|none] "
+                         f"[greedy=false] [gif=true] [gif_run=0] [seed=0]; valid keys: {', '.join(sorted(KEYS))}"
+                         + (f"; unknown: {', '.join(sorted(unknown))}" if unknown else ""))
+    run_dir = Path(str(args["run"]))
+    masks = str(args.get("masks", "run"))
+    if masks not in ("run", "mrbt", "none"):
+        raise SystemExit(f"error: masks={masks!r}; valid: run, mrbt, none")
+    episodes, greedy, seed = int(args.get("episodes", 100)), bool(args.get("greedy", False)), int(args.get("seed", 0))
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    study = build_study(saved["config"], int(saved["seeds"]))
+    rs, updates = _restore(study, run_dir)
+    env, trainer, env_params, axes = deployment_env(study, masks)
+    ev = jax.jit(jax.vmap(lambda p, k, ep: trainer.evaluate(p, k, ep, episodes, study.eval_max_steps, greedy),
+                          in_axes=(0, 0, axes)))
+    keys = jnp.stack([jax.random.key(seed + 200_000 + i) for i in range(study.num_runs)])
+    out = jax.device_get(ev(rs.params, keys, env_params))
+    per_run = [{"ablation": a, "seed": s, "success_rate": float(out["success_rate"][i]),
+                "unfinished": int(out["unfinished"][i])} for i, (a, s) in enumerate(study.run_labels())]
+    per_ablation = {a: {"mean": float(np.mean([r["success_rate"] for r in per_run if r["ablation"] == a])),
+                        "std": float(np.std([r["success_rate"] for r in per_run if r["ablation"] == a]))}
+                    for a in study.ablations}
+    result = {"run": str(run_dir), "updates": updates, "masks": masks, "episodes": episodes, "greedy": greedy,
+              "per_ablation": per_ablation, "per_run": per_run}
+    if args.get("gif", True) and hasattr(study.base_env, "observe"):
+        i = int(args.get("gif_run", 0))
+        params_i = jax.tree_util.tree_map(lambda x: x[i], rs.params)
+        ep_i = env_params if axes is None else jax.tree_util.tree_map(lambda x: x[i], env_params)
+        gif = run_dir / f"eval_{masks}.gif"
+        ok, length = write_gif(gif, env, trainer, params_i, ep_i, jax.random.key(seed), study.eval_max_steps, greedy)
+        result["gif"] = {"path": str(gif), "run": i, "success": ok, "length": length}
+    (run_dir / f"eval_{masks}.json").write_text(json.dumps(result, indent=2))
+    print(json.dumps({k: v for k, v in result.items() if k != "per_run"}, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,58 @@
+"""experiments.run: config errors, and a run resumed from its checkpoint continues the same curve."""
+
+import shutil
+
+import pytest
+
+from experiments.config import ConfigError, resolve_config
+from experiments.run import chunk_size, main
+
+TOY = ["env=tests.training.toy_envs:KeyCorridor", "progress=false", "eval_episodes=16"]
+
+
+def test_unknown_keys_list_valid_keys():
+    with pytest.raises(ConfigError, match=r"unknown key 'ppo.learning_rate'.*valid keys: .*ppo\.lr"):
+        resolve_config(["config=lockedroom", "ppo.learning_rate=1"])
+    with pytest.raises(ConfigError, match=r"unknown key 'sedes'.*valid keys: .*seeds"):
+        resolve_config(["config=lockedroom", "sedes=2"])
+    with pytest.raises(ConfigError, match="known configs: .*lockedroom_stochastic"):
+        resolve_config(["config=lockedroomm"])
+    with pytest.raises(ConfigError, match="valid: task, procedure, rbt, mrbt, all"):
+        resolve_config(["config=lockedroom", "ablation=mbrt"])
+    with pytest.raises(ConfigError, match="not key=value"):
+        resolve_config(["lockedroom"])
+
+
+def test_configs_have_the_paper_budgets():
+    budgets = {"doorkey": 1_000_000, "lockedroom": 2_000_000, "dronesupplier": 2_000_000,
+               "pickandplace": 5_000_000, "pickandplace2": 5_000_000}
+    for env, steps in budgets.items():
+        for suffix, stoch in (("", False), ("_stochastic", True)):
+            cfg = resolve_config([f"config={env}{suffix}"])
+            assert (cfg["env"], cfg["stochastic"], cfg["total_steps"], cfg["gpu_seeds"]) == (env, stoch, steps, 4)
+    cfg = resolve_config(["config=lockedroom", "ablation=all", "ppo.lr=1e-3", "seeds=3"])
+    assert (cfg["ablation"], cfg["ppo"]["lr"], cfg["seeds"]) == ("all", 1e-3, 3)
+
+
+def test_chunk_size():
+    assert chunk_size(976, 16) == 61
+    assert 976 % chunk_size(976, 16) == 0
+    assert chunk_size(7, 16) == 1
+
+
+@pytest.mark.slow
+def test_resume_continues_bit_identically(tmp_path):
+    spec = tmp_path / "spec.yaml"
+    from tests.training.toy_envs import corridor_spec
+    import yaml
+    spec.write_text(yaml.safe_dump(corridor_spec(7)))
+    args = TOY + [f"spec={spec}", "ablation=all", "seeds=1", "total_steps=8192", "checkpoints=2",
+                  f"out={tmp_path}", "name=full"]
+    full = main(args)
+    part = tmp_path / "part"
+    shutil.copytree(full, part)
+    shutil.rmtree(part / "checkpoints" / "00000004")  # as if killed after the first chunk
+    (part / "metrics.csv").unlink()
+    resumed = main([f"resume={part}", "progress=false"])
+    assert (resumed / "metrics.csv").read_text() == (full / "metrics.csv").read_text()
+    assert (resumed / "final_eval.json").read_text() == (full / "final_eval.json").read_text()
