@@ -29,7 +29,7 @@ DEFAULTS: dict[str, Any] = {
     "total_steps": 2_000_000,  # env steps per run (per seed and ablation)
     "seeds": "auto",  # number of seeds; auto: gpu_seeds on an accelerator, cpu_seeds on the CPU
     "gpu_seeds": 4,
-    "cpu_seeds": 2,
+    "cpu_seeds": 1,
     "seed": 0,  # seed i of a run uses PRNG key seed + i (the same for every ablation)
     "preset": "fast",  # PPO preset: paper | fast
     "ppo": {},  # overrides of PPOConfig fields
@@ -103,7 +103,17 @@ def load_config_file(name_or_path: str) -> dict:
     data = yaml.safe_load(path.read_text()) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a config file must be a mapping")
-    return data
+    return _numbers(data)
+
+
+def _numbers(value):
+    """YAML 1.1 leaves "1e-3" a string; read such strings as the numbers they are."""
+    if isinstance(value, dict):
+        return {k: _numbers(v) for k, v in value.items()}
+    if isinstance(value, str):
+        parsed = _parse_value(value)
+        return parsed if isinstance(parsed, (int, float)) and not isinstance(parsed, bool) else value
+    return value
 
 
 def parse_overrides(argv: list[str]) -> list[tuple[str, Any]]:

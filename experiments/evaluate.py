@@ -50,7 +50,8 @@ def deployment_env(study, masks: str):
 
 
 def write_gif(path: Path, env, trainer, params, env_params, key, max_steps: int, greedy: bool):
-    from envs.minigrid.render import render_rgb, write_gif as _write
+    from envs.minigrid.render import render_rgb
+    from envs.minigrid.render import write_gif as _write
 
     step = jax.jit(env.env.step)  # no auto-reset: the GIF ends with the episode
     act = jax.jit(lambda p, o, k: trainer.policy(p, jax.tree_util.tree_map(lambda x: x[None], o), k, greedy)[0])

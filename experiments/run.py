@@ -195,12 +195,24 @@ def main(argv: list[str] | None = None) -> Path:
 
     title = f"{cfg['env']}{' (stochastic)' if cfg['stochastic'] else ''}"
     plot_success(run_dir / "metrics.csv", run_dir / "success.png", title=title)
+    from experiments.plots import load_curves
+
+    to_80 = {}
+    for a, (steps, rates) in load_curves(run_dir / "metrics.csv", smooth=10).items():
+        with np.errstate(invalid="ignore"):
+            hit = np.nonzero(np.nan_to_num(np.nanmean(rates, 0) if rates.size else rates) >= 0.8)[0]
+        to_80[a] = None if not hit.size else {
+            "env_steps": int(steps[hit[0]]),
+            "train_wall_s_est": round(float(steps[hit[0]]) / (nu * spu) * train_s, 1) if train_s else None}
     summary = {"device": device, "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
                "compile_s": round(compile_s, 2), "train_s": round(train_s, 2),
                "env_steps_per_s": round(steps_trained / train_s, 1) if train_s else None,
                "eval_s": round(eval_s, 2), "wall_s": round(time.perf_counter() - t_start, 2),
                "last_windows_success": _last_success(metrics, labels, study.ablations),
-               "final_eval_success": {a: v["mean"] for a, v in per_ablation.items()}}
+               "final_eval_success": {a: v["mean"] for a, v in per_ablation.items()},
+               # first window where the seed-mean success rate (10-window pooled) reaches 0.8; the
+               # wall time is the training time of this command scaled to that step (compile excluded)
+               "reach_80pct": to_80}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     return run_dir

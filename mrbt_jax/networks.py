@@ -54,6 +54,22 @@ class _MissionEmbedding(nn.Module):
         return emb.reshape(*tokens.shape[:-1], -1)
 
 
+class Conv2x2(nn.Module):
+    """A 2x2 VALID convolution written as "4 shifted views -> Dense" (im2col).
+
+    Same function class as nn.Conv(features, (2, 2), padding="VALID"), but it lowers to a plain
+    matmul: vmapping nn.Conv over per-seed parameters turns it into a grouped convolution, which
+    XLA:CPU runs ~10x slower; a batched matmul stays fast on every backend."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x):
+        patches = jnp.concatenate([x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]],
+                                  axis=-1)
+        return nn.Dense(self.features)(patches)
+
+
 class MiniGridActorCritic(nn.Module):
     num_actions: int
     mission_vocab: int = DEFAULT_MISSION_VOCAB
@@ -64,7 +80,7 @@ class MiniGridActorCritic(nn.Module):
         img = obs["image"].astype(jnp.float32)
         x = img
         for ch in (16, 32, 64):
-            x = nn.relu(nn.Conv(ch, (2, 2), padding="VALID")(x))
+            x = nn.relu(Conv2x2(ch)(x))
         feats = [x.reshape(*img.shape[:-3], -1)]
         if "mission" in obs:
             feats.append(_MissionEmbedding(self.mission_vocab)(obs["mission"]))

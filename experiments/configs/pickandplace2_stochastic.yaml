@@ -6,5 +6,5 @@ total_steps: 5000000
 ablation: mrbt
 seeds: auto        # gpu_seeds on an accelerator, cpu_seeds on the CPU
 gpu_seeds: 4
-cpu_seeds: 2
+cpu_seeds: 1
 preset: fast

@@ -43,8 +43,9 @@ def test_chunk_size():
 @pytest.mark.slow
 def test_resume_continues_bit_identically(tmp_path):
     spec = tmp_path / "spec.yaml"
-    from tests.training.toy_envs import corridor_spec
     import yaml
+
+    from tests.training.toy_envs import corridor_spec
     spec.write_text(yaml.safe_dump(corridor_spec(7)))
     args = TOY + [f"spec={spec}", "ablation=all", "seeds=1", "total_steps=8192", "checkpoints=2",
                   f"out={tmp_path}", "name=full"]
