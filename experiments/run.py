@@ -23,6 +23,7 @@ import dataclasses
 import json
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -199,7 +200,8 @@ def main(argv: list[str] | None = None) -> Path:
 
     to_80 = {}
     for a, (steps, rates) in load_curves(run_dir / "metrics.csv", smooth=10).items():
-        with np.errstate(invalid="ignore"):
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # windows with no ended episode in any seed
             hit = np.nonzero(np.nan_to_num(np.nanmean(rates, 0) if rates.size else rates) >= 0.8)[0]
         to_80[a] = None if not hit.size else {
             "env_steps": int(steps[hit[0]]),

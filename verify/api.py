@@ -20,6 +20,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 
 from mrbt_jax.logic import ir, parse_formula
 from mrbt_jax.schema import TaskSpace, get_task_space
+from verify import fetch_model as fm
 from verify import minigrid_model as mm
 from verify.specs import SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
 
@@ -164,9 +165,13 @@ def _names_a_colour(subs: Sequence[SubtaskFormulas], space: TaskSpace) -> bool:
 
 def build_models(space: TaskSpace, subs: Sequence[SubtaskFormulas], config: VerifyConfig):
     """(bounded model, one-step model or None, notes) for a task space."""
+    if space.name in fm.MODELS:
+        bmc = fm.make_model(space.name, horizon=config.horizon)
+        step = fm.make_model(space.name, horizon=2, free_start=True) if config.induction else None
+        return bmc, step, ["Fetch: over-approximating abstraction of the MuJoCo dynamics (verify/fetch_model.py)"]
     if space.name not in mm.MODELS:
         raise NotImplementedError(f"no symbolic model for task space {space.name!r} yet "
-                                  f"(MiniGrid models: {', '.join(mm.MODELS)})")
+                                  f"(models: {', '.join([*mm.MODELS, *fm.MODELS])})")
     kw = {}
     notes = []
     if space.name == "lockedroom" and config.symmetry == "auto" and not _names_a_colour(subs, space):
@@ -178,7 +183,9 @@ def build_models(space: TaskSpace, subs: Sequence[SubtaskFormulas], config: Veri
     return bmc, step, notes
 
 
-def model_facts(m: mm.MiniGridModel) -> dict:
+def model_facts(m) -> dict:
+    if hasattr(m, "facts"):
+        return m.facts()
     return {"family": "minigrid", "task_space": m.space.name, "size": m.size, "horizon": m.H,
             "dynamics": "Farama minigrid 3.x step rules, deterministic (no stochastic key drops); "
                         "an episode freezes once the task goal holds",

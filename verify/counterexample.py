@@ -62,6 +62,8 @@ def decode_predicates(m: mm.MiniGridModel, model: z3.ModelRef, t: int) -> dict:
 
 def decode_trajectory(m: mm.MiniGridModel, model: z3.ModelRef, labels: dict[str, Sequence] | None = None) -> dict:
     """The whole witness: task, reset parameters, actions, per-step state, predicates, labels, frames."""
+    if hasattr(m, "decode_trajectory"):  # non-grid models (Fetch) decode themselves
+        return m.decode_trajectory(model, labels)
     space = m.space
     task = {}
     for v, term in m.task_vars.items():

@@ -81,7 +81,8 @@ class Checker:
         self.m, self.subtasks, self.N, self.distinct = model, list(subtasks), n_distinct, distinct
         z3.set_param("smt.random_seed", seed)
         z3.set_param("sat.random_seed", seed)
-        self.solver = z3.SolverFor("QF_FD")
+        logic = getattr(model, "logic", "QF_FD")  # the Fetch model mixes reals and bit-vectors
+        self.solver = z3.SolverFor(logic) if logic else z3.Solver()
         self.solver.add(model.constraints)
         self.psi: list[list] = []
         self.phi: list[list | None] = []

@@ -166,6 +166,8 @@ class Encoder:
     def sentinel_like(self, v, kind: str):
         if isinstance(v, list):
             return [self.sentinel_like(x, kind) for x in v]
+        if kind == "float":  # float vectors indexed by a task variable (Fetch target_pos[task.target_color])
+            return z3.RealVal(SENTINEL)
         return z3.BoolVal(False) if kind == "bool" else self.bv(SENTINEL)
 
     def ite(self, c, a, b):

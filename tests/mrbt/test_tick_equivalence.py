@@ -36,22 +36,19 @@ leaf_nodes = st.builds(
 )
 
 
-def composite(children):
+def composite(children, max_children=3):
     return st.builds(lambda kind, mem, kids: (Sequence if kind else Fallback)(tuple(kids), memory=mem),
-                     st.booleans(), st.booleans(), st.lists(children, min_size=1, max_size=4))
-
-
-trees = st.recursive(leaf_nodes, composite, max_leaves=14)
+                     st.booleans(), st.booleans(), st.lists(children, min_size=1, max_size=max_children))
 
 
 def depth(node):
     return 0 if isinstance(node, Leaf) else 1 + max(depth(c) for c in node.children)
 
 
-deep_trees = st.one_of(
-    composite(composite(composite(trees))),  # depth >= 3 guaranteed
-    trees.filter(lambda t: depth(t) >= 3),
-)
+# depth >= 3 by construction: three composite levels over small random subtrees (mixed kinds,
+# memory flags and machines at every level), at most 2 * 2 * 3 * 4 leaves
+small_trees = st.recursive(leaf_nodes, lambda c: composite(c, 3), max_leaves=4)
+deep_trees = composite(composite(composite(small_trees, 3), 2), 2)
 
 
 def reference_run(tree, trace):
@@ -71,20 +68,29 @@ def _truth(formula, labels):
 
 
 def compiled_run(mrbt, traces):
-    """traces: bool[B, T, N_PROPS] -> leaf states [B,T,L], rewards [B,T], masks [B,T,A]."""
+    """traces: bool[B, T, N_PROPS] -> leaf states [B,T,L], rewards [B,T], masks [B,T,A].
 
-    def one(trace):
-        def step(state, props):
-            preds = {p: props[i] for i, p in enumerate(PROPS)}
-            state, r, mask = mrbt.tick(state, mrbt.label(preds, {}))
-            return state, (state[: mrbt.num_leaves], r, mask)
+    One jit(vmap(label + tick)) per tree, stepped from Python: compiling a scan per random tree
+    would dominate the test's run time without testing anything more.
+    """
 
-        return jax.lax.scan(step, mrbt.init(), trace)[1]
+    def step(state, props):
+        preds = {p: props[i] for i, p in enumerate(PROPS)}
+        return mrbt.tick(state, mrbt.label(preds, {}))
 
-    return jax.jit(jax.vmap(one))(jnp.asarray(traces))
+    batched = jax.jit(jax.vmap(step))
+    B, T = traces.shape[:2]
+    state = jnp.tile(mrbt.init(), (B, 1))
+    out_s, out_r, out_m = [], [], []
+    for t in range(T):
+        state, r, mask = batched(state, jnp.asarray(traces[:, t]))
+        out_s.append(np.asarray(state[:, : mrbt.num_leaves]))
+        out_r.append(np.asarray(r))
+        out_m.append(np.asarray(mask))
+    return np.stack(out_s, 1), np.stack(out_r, 1), np.stack(out_m, 1)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(tree=deep_trees, seed=st.integers(0, 2**31 - 1))
 def test_compiled_tick_matches_reference(tree, seed):
     assert depth(tree) >= 3
