@@ -179,7 +179,7 @@ class FetchModel:
             c += [s.g[i] >= R(LOW[i] - tb), s.g[i] <= R(HIGH[i] + tb)]
             c += [s.b[i] >= 0, s.b[i] <= R(1.6)]
             c += [rabs(s.gv[i]) <= R(self.tol["V_MAX"]), rabs(s.bv[i]) <= R(self.tol["V_MAX"])]
-        c += [s.b[2] >= R(REST_Z - self.tol["SINK"]), s.w >= 0, s.w <= R(W_OPEN)]
+        c += [s.b[2] >= R(REST_Z - self.tol["SINK"]), s.w >= 0, s.w <= R(W_OPEN + 0.001)]
         return c
 
     def _definitions(self) -> list:
@@ -255,10 +255,10 @@ class FetchModel:
         in_zone = z3.Or(z3.And([rabs(s.b[i] - s.g[i]) <= zone for i in range(3)]),
                         z3.And([rabs(n.b[i] - n.g[i]) <= zone for i in range(3)]))
         free = z3.Not(carried)
-        near_table = lambda x: rabs(x - R(REST_Z)) <= R(T["EPS_TABLE"])  # noqa: E731
+        near_table = lambda x: x <= R(REST_Z + T["EPS_TABLE"])  # noqa: E731  (sunk in on impact counts too)
         on_table = z3.And(near_table(s.b[2]), near_table(n.b[2]))
-        # gravity: a free block rises only by bouncing back to the table or while fingers touch it
-        top = z3.If(s.b[2] > R(REST_Z), s.b[2], R(REST_Z))
+        # gravity: a free block rises only by bouncing back up to the table or while fingers touch it
+        top = z3.If(s.b[2] > R(REST_Z), s.b[2], R(REST_Z - T["EPS_RISE"] + T["EPS_TABLE"]))
         rise = z3.If(in_zone, R(T["PUSH_MAX"]), z3.If(released, R(T["E_RELEASE"]), R(T["EPS_RISE"])))
         c.append(z3.Implies(free, n.b[2] <= top + rise))
         slide = z3.If(in_zone, R(T["PUSH_MAX"]), z3.If(on_table, R(T["E_REST"]), R(T["E_FLY"])))

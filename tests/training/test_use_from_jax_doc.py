@@ -1,4 +1,4 @@
-"""The "use it from your own JAX code" example in docs/use_from_jax.md runs as written."""
+"""The "use it from your own JAX code" example in README.md runs as written."""
 
 import os
 import re
@@ -10,7 +10,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_first_example_runs(tmp_path):
-    text = (ROOT / "docs" / "use_from_jax.md").read_text()
+    text = (ROOT / "README.md").read_text()
+    text = text[text.index("## Use it from your own JAX code"):]
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     assert len(blocks) >= 2
     script = tmp_path / "example.py"
