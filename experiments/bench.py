@@ -53,21 +53,6 @@ OPTS = {
     "plot": "",
 }
 
-DOORKEY_K3 = {
-    "task_space": "doorkey",
-    "subtasks": [
-        {"name": "acquire key", "completion": "carrying_type == KEY or door_state[YELLOW_] == OPEN",
-         "proximity": "front_pos == key_pos[YELLOW_]",
-         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "pickup"]},
-        {"name": "open door", "completion": "door_state[YELLOW_] == OPEN or missing(door_state[YELLOW_])",
-         "proximity": "front_pos == door_pos[YELLOW_]",
-         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "toggle"]},
-        {"name": "reach goal", "completion": "agent_pos == goal_pos or missing(goal_pos)",
-         "proximity": "manhattan(agent_pos, goal_pos) <= 1 or missing(goal_pos)",
-         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "forward"]},
-    ],
-}
-_YELLOW = 4  # envs.minigrid.schema.COLORS.index("yellow")
 
 
 class BenchError(SystemExit):
@@ -154,18 +139,11 @@ def make_base_env(task):
 
 
 def spec_for(task):
-    """(spec, where it came from): experiments/specs/<task>.yaml, else the inline template spec."""
-    from mrbt_jax.spec import load_spec
+    """(spec, where it came from): the shipped experiments/specs/<task>.yaml."""
+    from mrbt_jax.spec import load_spec, shipped_spec_path
 
-    path = Path(__file__).parent / "specs" / f"{task}.yaml"
-    if path.exists():
-        return load_spec(str(path)), str(path.relative_to(Path(__file__).parent.parent))
-    if task == "lockedroom":
-        from experiments.bench_tick import LOCKEDROOM_K4
-
-        return load_spec(LOCKEDROOM_K4), "inline LOCKEDROOM_K4 (experiments/bench_tick.py)"
-    data = json.loads(json.dumps(DOORKEY_K3).replace("YELLOW_", str(_YELLOW)))
-    return load_spec(data), "inline DOORKEY_K3 (experiments/bench.py)"
+    path = shipped_spec_path(task)
+    return load_spec(path), str(path.relative_to(Path(__file__).parent.parent))
 
 
 def spec_mapping(spec):

@@ -1,4 +1,5 @@
-"""Compiled-tick throughput: the k = 4 LockedRoom template vmapped over 2^10 .. 2^16 trees.
+"""Compiled-tick throughput: the k = 4 LockedRoom template (experiments/specs/lockedroom.yaml)
+vmapped over 2^10 .. 2^16 trees.
 
     python -m experiments.bench_tick [out=results/bench_tick] [steps=200] [min_log2=10] [max_log2=16]
 
@@ -19,28 +20,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from mrbt_jax.spec import load_spec
+from mrbt_jax.spec import load_spec, shipped_spec_path
 from mrbt_jax.tree import build_template, compile_tree
-
-LOCKEDROOM_K4 = {
-    "task_space": "lockedroom",
-    "subtasks": [
-        {"name": "open key-room door",
-         "completion": "door_state[task.room_color] == OPEN or missing(door_state[task.room_color])",
-         "proximity": "manhattan(agent_pos, door_pos[task.room_color]) <= 1 or missing(door_pos[task.room_color])",
-         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "toggle"]},
-        {"name": "pick up key", "completion": "carrying_type == KEY and carrying_color == task.key_color",
-         "proximity": "front_pos == key_pos[task.key_color]",
-         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "pickup"]},
-        {"name": "unlock door",
-         "completion": "door_state[task.door_color] == OPEN or missing(door_state[task.door_color])",
-         "proximity": "front_pos == door_pos[task.door_color] or missing(door_pos[task.door_color])",
-         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "toggle"]},
-        {"name": "reach goal", "completion": "agent_pos == goal_pos or missing(goal_pos)",
-         "proximity": "manhattan(agent_pos, goal_pos) <= 1 or missing(goal_pos)",
-         "navigate_mask": ["left", "right", "forward"], "interact_mask": ["left", "right", "forward"]},
-    ],
-}
 
 
 def _timeit(fn, *args, repeats=3):
@@ -103,7 +84,7 @@ def main(argv):
             raise SystemExit(f"unknown option {k!r}; valid: {', '.join(opts)}")
         opts[k] = v
     steps = int(opts["steps"])
-    spec = load_spec(LOCKEDROOM_K4)
+    spec = load_spec(shipped_spec_path("lockedroom"))
     mrbt = compile_tree(build_template(spec.subtasks), spec.space)
     device = jax.devices()[0]
     rows = []
@@ -119,7 +100,7 @@ def main(argv):
     out = Path(opts["out"])
     out.mkdir(parents=True, exist_ok=True)
     meta = {"device": str(device), "platform": device.platform, "jax": jax.__version__,
-            "python": platform.python_version(), "k": spec.k, "spec": "LOCKEDROOM_K4 (inline, bench_tick.py)",
+            "python": platform.python_version(), "k": spec.k, "spec": "experiments/specs/lockedroom.yaml",
             "command": "python -m experiments.bench_tick " + " ".join(argv)}
     (out / "bench_tick.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     md = [f"# Compiled MRBT tick throughput ({meta['device']}, jax {meta['jax']})", "",

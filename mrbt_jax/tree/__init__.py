@@ -2,7 +2,16 @@
 
 from mrbt_jax.tree.compile import CompiledMRBT, CompileError, TickResult, compile_tree
 from mrbt_jax.tree.nodes import (
-    Fallback, Leaf, Machine, Node, Sequence, Status, action_machine, condition_machine, leaves, walk,
+    Fallback,
+    Leaf,
+    Machine,
+    Node,
+    Sequence,
+    Status,
+    action_machine,
+    condition_machine,
+    leaves,
+    walk,
     with_memory,
 )
 from mrbt_jax.tree.template import SWITCH_REWARD, build_template

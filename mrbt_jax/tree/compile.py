@@ -17,7 +17,7 @@ from flax import struct
 
 from mrbt_jax.logic import Formula, compile_labeler, parse_formula
 from mrbt_jax.schema import TaskSpace
-from mrbt_jax.tree.nodes import Fallback, Leaf, Node, Sequence, Status
+from mrbt_jax.tree.nodes import Leaf, Node, Sequence, Status
 
 _S, _R, _F = int(Status.SUCCESS), int(Status.RUNNING), int(Status.FAILURE)
 

@@ -11,7 +11,8 @@ re-checked, so its penalty never fires.
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence as Seq
+from typing import Protocol
+from typing import Sequence as Seq
 
 from mrbt_jax.tree.nodes import Fallback, Leaf, Node, Sequence, action_machine, condition_machine
 

@@ -2,8 +2,7 @@
 
 import pytest
 
-from mrbt_jax.logic import BOOL, FLOAT, INT, FormulaError, parse_formula
-from mrbt_jax.logic import ir
+from mrbt_jax.logic import BOOL, FLOAT, INT, FormulaError, ir, parse_formula
 from mrbt_jax.schema import get_task_space
 
 LR = get_task_space("lockedroom")
