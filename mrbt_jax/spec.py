@@ -84,9 +84,6 @@ class Spec:
         ts = self.space
         return [(parse_formula(s.completion, ts), parse_formula(s.proximity, ts)) for s in self.subtasks]
 
-    def goal(self) -> Formula:
-        return parse_formula(self.space.goal, self.space)
-
     def to_dict(self) -> dict:
         return {
             "format": FORMAT,

@@ -12,12 +12,11 @@ from mrbt_jax.tree.nodes import (
     condition_machine,
     leaves,
     walk,
-    with_memory,
 )
 from mrbt_jax.tree.template import SWITCH_REWARD, build_template
 
 __all__ = [
     "CompiledMRBT", "CompileError", "Fallback", "Leaf", "Machine", "Node", "SWITCH_REWARD", "Sequence",
     "Status", "TickResult", "action_machine", "build_template", "compile_tree", "condition_machine",
-    "leaves", "walk", "with_memory",
+    "leaves", "walk",
 ]

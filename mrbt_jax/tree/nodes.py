@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from typing import Sequence as Seq
 
 
 class Status(enum.IntEnum):
@@ -142,31 +141,8 @@ def leaves(node: Node) -> list[Leaf]:
     return out
 
 
-def composites(node: Node) -> list[Sequence | Fallback]:
-    """Composites in depth-first pre-order."""
-    if isinstance(node, Leaf):
-        return []
-    out = [node]
-    for c in node.children:
-        out += composites(c)
-    return out
-
-
 def walk(node: Node, depth: int = 0):
     yield node, depth
     if not isinstance(node, Leaf):
         for c in node.children:
             yield from walk(c, depth + 1)
-
-
-def count_nodes(node: Node) -> int:
-    return sum(1 for _ in walk(node))
-
-
-def with_memory(node: Node, memory: bool, kinds: Seq[type] = (Sequence,)) -> Node:
-    """The same tree with the memory flag of the given composite kinds set (Procedure baseline)."""
-    if isinstance(node, Leaf):
-        return node
-    kids = tuple(with_memory(c, memory, kinds) for c in node.children)
-    mem = memory if isinstance(node, tuple(kinds)) else node.memory
-    return dataclasses.replace(node, children=kids, memory=mem)
