@@ -164,16 +164,29 @@ def make_ours(task, n, steps, mrbt, autoreset=True):
         meta.update(spec=where, k=spec.k, observation=meta["observation"] + " + action_mask")
     if autoreset:
         env = AutoReset(env)
-    meta["autoreset"] = "AutoReset" if autoreset else "off"
+    meta["autoreset"] = "AutoReset.batch_step, initial step counts spread over [0, max_steps)" if autoreset else "off"
     params = env.default_params
 
+    max_steps = int(params.max_steps)
+
     def init(key):
-        obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, n), params)
+        k_reset, k_spread = jax.random.split(key)
+        obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_reset, n), params)
+        if autoreset:
+            # batch_step pays a reset only where an episode ends: spread the initial step counts
+            # over [0, max_steps) so a short timed call sees resets at the steady-state rate (random
+            # actions almost always run to the time limit) instead of none at all
+            counts = jax.random.randint(k_spread, (n,), 0, max_steps)
+            if hasattr(state, "env_state"):  # MRBTWrapper
+                state = state.replace(env_state=state.env_state.replace(step_count=counts))
+            else:
+                state = state.replace(step_count=counts)
         return obs, state
 
     def step_all(carry, actions, key):
         _, state = carry
-        obs, state, reward, _, _, _ = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+        # AutoReset.batch_step (issue 7): same results as the vmapped step, resets only finished envs
+        obs, state, reward, _, _, _ = getattr(env, "batch_step", jax.vmap(env.step, in_axes=(0, 0, 0, None)))(
             jax.random.split(key, n), state, actions, params)
         return (obs, state), reward
 

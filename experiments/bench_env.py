@@ -3,11 +3,25 @@ with Farama minigrid measured in the same run as the baseline.
 
     python -m experiments.bench_env --out results/bench_env [--envs doorkey,lockedroom,dronesupplier]
         [--min-log2 8] [--max-log2 16] [--log2-step 1] [--total-steps 2097152] [--repeats 3] [--farama-seconds 5]
-        [--stochastic]
+        [--stochastic] [--mrbt] [--autoreset chunked|plain|plain,chunked] [--reset-chunk auto|N]
+        [--steps N] [--desync 1|0] [--farama 1|0]
 
-Each JAX measurement runs `total_steps / num_envs` steps (at least 8) of a jitted lax.scan over a
-vmapped step with uniformly random actions and same-step autoreset (a finished env is reset in the
-step it ends), after one compile-and-warm-up call; the best of `repeats` timings is reported.
+Each JAX measurement runs `total_steps / num_envs` steps (at least 8; `--steps` fixes it) of a
+jitted lax.scan over a batched step with uniformly random actions and same-step autoreset (a
+finished env is reset in the step it ends, `mrbt_jax.wrappers.AutoReset`), after one
+compile-and-warm-up call; the best of `repeats` timings is reported.
+
+- `--autoreset plain`: `jax.vmap(AutoReset.step)`, which computes a fresh reset for every env on
+  every step and selects it where the episode ended; `chunked`: `AutoReset.batch_step`, which
+  resets only the finished envs, `--reset-chunk` at a time (bit-identical results). Several
+  modes in one run give their ratio to the first; per size they are compiled first, then timed
+  interleaved, so load drifts on a shared machine hit them alike.
+- `--mrbt`: wrap the env in `MRBTWrapper(env, experiments/specs/<env>.yaml, "mrbt")`, so every
+  step also labels the state and ticks the MRBT (env + labels + tick).
+- `--desync 1` (default): the initial step counts are spread uniformly over [0, max_steps), so
+  episodes end at the steady-state rate from the first step instead of all at once after
+  max_steps (random actions almost always run to the time limit); the amortised cost of both
+  modes is the same either way, but short timed calls would otherwise see no reset at all.
 Farama is one process stepping one env with random actions (reset on episode end).
 Writes <out>/bench_env.json and <out>/bench_env.md.
 """
@@ -34,45 +48,72 @@ FARAMA = {
 }
 
 
-def make_rollout(env, num_envs: int, steps: int):
+def wrap(name, env, mrbt: bool, mode: str, reset_chunk):
+    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+
+    if mrbt:
+        from mrbt_jax.spec import load_spec, shipped_spec_path
+
+        env = MRBTWrapper(env, load_spec(shipped_spec_path(env.task_space.name)), "mrbt")
+    return AutoReset(env, reset_chunk=None if mode == "plain" else reset_chunk)
+
+
+def make_rollout(env, num_envs: int, steps: int, mode: str = "chunked", desync: bool = True):
+    """env: an AutoReset; mode "plain" vmaps its per-env step, "chunked" uses its batch_step."""
     params = env.default_params
     v_reset = jax.vmap(env.reset, in_axes=(0, None))
-    v_step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    v_step = jax.vmap(env.step, in_axes=(0, 0, 0, None)) if mode == "plain" else env.batch_step
+    max_steps = int(params.max_steps)
+
+    def desynchronise(states, key):
+        counts = jax.random.randint(key, (num_envs,), 0, max_steps)
+        if hasattr(states, "env_state"):  # MRBTWrapper
+            return states.replace(env_state=states.env_state.replace(step_count=counts))
+        return states.replace(step_count=counts)
 
     def body(carry, _):
-        key, states = carry
-        key, k_act, k_step, k_reset = jax.random.split(key, 4)
+        key, obs, states = carry
+        key, k_act, k_step = jax.random.split(key, 3)
         actions = jax.random.randint(k_act, (num_envs,), 0, env.num_actions)
-        obs, new, r, term, trunc, info = v_step(jax.random.split(k_step, num_envs), states, actions, params)
-        _, fresh = v_reset(jax.random.split(k_reset, num_envs), params)
-        done = term | trunc
-        states = jax.tree.map(lambda a, b: jnp.where(done.reshape(done.shape + (1,) * (a.ndim - 1)), a, b), fresh, new)
-        # consume the observation so it is not dead code
-        return (key, states), (jnp.sum(obs["image"][:, 3, 5, 0]) + jnp.sum(r)).astype(jnp.float32)
+        obs, states, r, term, trunc, info = v_step(jax.random.split(k_step, num_envs), states, actions, params)
+        # the whole observation stays in the carry (a policy would read all of it), so XLA cannot
+        # drop any of it as dead code
+        return (key, obs, states), jnp.sum(r).astype(jnp.float32)
 
     @jax.jit
     def rollout(key):
-        k0, key = jax.random.split(key)
-        _, states = v_reset(jax.random.split(k0, num_envs), params)
-        (_, states), out = jax.lax.scan(body, (key, states), None, length=steps)
-        return jnp.sum(out)
+        k0, k1, key = jax.random.split(key, 3)
+        obs, states = v_reset(jax.random.split(k0, num_envs), params)
+        if desync:
+            states = desynchronise(states, k1)
+        (_, obs, states), out = jax.lax.scan(body, (key, obs, states), None, length=steps)
+        return jnp.sum(out) + sum(jnp.sum(x).astype(jnp.float32) for x in jax.tree_util.tree_leaves(obs))
 
     return rollout
 
 
-def time_jax(env, num_envs, steps, repeats):
-    fn = make_rollout(env, num_envs, steps)
-    t0 = time.perf_counter()
-    fn(jax.random.key(0)).block_until_ready()
-    compile_s = time.perf_counter() - t0
-    best = float("inf")
-    for i in range(repeats):
+def time_jax(env, num_envs, steps, repeats, mode="chunked", desync=True):
+    return time_modes({mode: env}, num_envs, steps, repeats, desync)[mode]
+
+
+def time_modes(envs_by_mode: dict, num_envs, steps, repeats, desync=True):
+    """Compile every mode's rollout, then time them interleaved (mode A, mode B, A, B, ...), so
+    that load drifts on a shared machine hit all modes alike; best of `repeats` per mode."""
+    fns, out = {}, {}
+    for mode, env in envs_by_mode.items():
+        fns[mode] = make_rollout(env, num_envs, steps, mode, desync)
         t0 = time.perf_counter()
-        fn(jax.random.key(i + 1)).block_until_ready()
-        best = min(best, time.perf_counter() - t0)
-    # the reset of the initial batch is inside the timed call: count steps only
-    return {"num_envs": num_envs, "steps_per_call": steps, "seconds": best,
-            "steps_per_s": num_envs * steps / best, "compile_and_first_call_s": compile_s}
+        fns[mode](jax.random.key(0)).block_until_ready()
+        out[mode] = {"num_envs": num_envs, "steps_per_call": steps, "mode": mode, "seconds": float("inf"),
+                     "compile_and_first_call_s": time.perf_counter() - t0}
+    for i in range(repeats):
+        for mode, fn in fns.items():
+            t0 = time.perf_counter()
+            fn(jax.random.key(i + 1)).block_until_ready()
+            out[mode]["seconds"] = min(out[mode]["seconds"], time.perf_counter() - t0)
+    for r in out.values():  # the reset of the initial batch is inside the timed call: count steps only
+        r["steps_per_s"] = num_envs * steps / r["seconds"]
+    return out
 
 
 def time_farama(name, seconds, stochastic=False):
@@ -107,23 +148,25 @@ def device_description():
 def to_markdown(res) -> str:
     dev = res["device"]
     lines = [f"# MiniGrid env throughput ({dev['backend']}: {dev['device']}, jax {dev['jax']})", "",
-             f"Command: `{res['command']}`", "",
-             "Farama minigrid baseline (one process, one env, random actions): " +
-             ", ".join(f"{k} {v['steps_per_s']:,.0f} steps/s" for k, v in res["farama"].items()), ""]
-    names = list(res["jax"])
-    header = "| parallel envs | " + " | ".join(f"{n} steps/s (x Farama)" for n in names) + " |"
-    lines += [header, "|" + "---|" * (len(names) + 1)]
-    sizes = sorted({r["num_envs"] for rs in res["jax"].values() for r in rs})
-    for s in sizes:
-        row = [f"{s:,}"]
-        for n in names:
-            r = next((r for r in res["jax"][n] if r["num_envs"] == s), None)
-            if r is None:
-                row.append("-")
-            else:
-                base = res["farama"].get(n, {}).get("steps_per_s")
-                row.append(f"{r['steps_per_s']:,.0f}" + (f" ({r['steps_per_s'] / base:,.0f}x)" if base else ""))
-        lines.append("| " + " | ".join(row) + " |")
+             f"Command: `{res['command']}`  ", f"Load average at start / end: {res.get('loadavg')}", "",
+             f"Workload: {'env + labels + MRBT tick' if res.get('mrbt') else 'env'}, AutoReset modes "
+             f"{', '.join(res['modes'])} (reset_chunk={res.get('reset_chunk')}), desync={res.get('desync')}", ""]
+    if res["farama"]:
+        lines += ["Farama minigrid baseline (one process, one env, random actions): " +
+                  ", ".join(f"{k} {v['steps_per_s']:,.0f} steps/s" for k, v in res["farama"].items()), ""]
+    modes = res["modes"]
+    for name, rows in res["jax"].items():
+        header = f"| {name}: parallel envs | " + " | ".join(f"{m} steps/s" for m in modes)
+        header += "".join(f" | {m} / {modes[0]}" for m in modes[1:]) + " |"
+        lines += [header, "|" + "---|" * (1 + 2 * len(modes) - 1)]
+        for s in sorted({r["num_envs"] for r in rows}):
+            by = {r["mode"]: r for r in rows if r["num_envs"] == s}
+            row = [f"{s:,}"] + [f"{by[m]['steps_per_s']:,.0f}" if m in by else "-" for m in modes]
+            for m in modes[1:]:
+                ok = m in by and modes[0] in by
+                row.append(f"{by[m]['steps_per_s'] / by[modes[0]]['steps_per_s']:.2f}x" if ok else "-")
+            lines.append("| " + " | ".join(row) + " |")
+        lines.append("")
     return "\n".join(lines) + "\n"
 
 
@@ -138,7 +181,17 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--farama-seconds", type=float, default=5.0)
     ap.add_argument("--stochastic", action="store_true")
+    ap.add_argument("--mrbt", action="store_true", help="env + labels + MRBT tick (shipped spec)")
+    ap.add_argument("--autoreset", default="chunked", help="comma list of plain|chunked (ratios to the first)")
+    ap.add_argument("--reset-chunk", default="auto", help="AutoReset reset_chunk of the chunked mode: auto or N")
+    ap.add_argument("--steps", type=int, default=0, help="steps per timed call (0: total-steps / envs)")
+    ap.add_argument("--desync", type=int, default=1, help="spread initial step counts over [0, max_steps)")
+    ap.add_argument("--farama", type=int, default=1, help="also time Farama minigrid (1) or not (0)")
     args = ap.parse_args(argv)
+    modes = [m.strip() for m in args.autoreset.split(",") if m.strip()]
+    if not modes or any(m not in ("plain", "chunked") for m in modes):
+        ap.error(f"--autoreset must list plain and/or chunked, got {args.autoreset!r}")
+    reset_chunk = args.reset_chunk if args.reset_chunk == "auto" else int(args.reset_chunk)
     names = [n.strip() for n in args.envs.split(",") if n.strip()]
     for n in names:
         if n not in FARAMA:
@@ -148,21 +201,26 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m experiments.bench_env " + " ".join(argv if argv is not None else os.sys.argv[1:])
-    res = {"device": device_description(), "command": command,
-           "stochastic": args.stochastic, "farama": {}, "jax": {}}
+    res = {"device": device_description(), "command": command, "stochastic": args.stochastic,
+           "mrbt": args.mrbt, "modes": modes, "reset_chunk": reset_chunk, "desync": bool(args.desync),
+           "loadavg": [list(os.getloadavg())], "farama": {}, "jax": {}}
     for name in names:
-        res["farama"][name] = time_farama(name, args.farama_seconds, args.stochastic)
-        print(f"farama {name}: {res['farama'][name]['steps_per_s']:,.0f} steps/s", flush=True)
-        env = envs.make(name, stochastic=args.stochastic)
+        if args.farama:
+            res["farama"][name] = time_farama(name, args.farama_seconds, args.stochastic)
+            print(f"farama {name}: {res['farama'][name]['steps_per_s']:,.0f} steps/s", flush=True)
+        base = envs.make(name, stochastic=args.stochastic)
         res["jax"][name] = []
         for k in range(args.min_log2, args.max_log2 + 1, max(1, args.log2_step)):
             n = 1 << k
-            steps = max(8, args.total_steps // n)
-            r = time_jax(env, n, steps, args.repeats)
-            res["jax"][name].append(r)
-            print(f"jax {name} n={n}: {r['steps_per_s']:,.0f} steps/s (compile {r['compile_and_first_call_s']:.1f} s)",
-                  flush=True)
+            steps = args.steps if args.steps > 0 else max(8, args.total_steps // n)
+            timed = time_modes({m: wrap(name, base, args.mrbt, m, reset_chunk) for m in modes}, n, steps,
+                               args.repeats, bool(args.desync))
+            for mode, r in timed.items():
+                res["jax"][name].append(r)
+                print(f"jax {name} {mode} n={n}: {r['steps_per_s']:,.0f} steps/s "
+                      f"(compile {r['compile_and_first_call_s']:.1f} s)", flush=True)
             (out / "bench_env.json").write_text(json.dumps(res, indent=2))
+    res["loadavg"].append(list(os.getloadavg()))
     (out / "bench_env.json").write_text(json.dumps(res, indent=2))
     (out / "bench_env.md").write_text(to_markdown(res))
     print(to_markdown(res))

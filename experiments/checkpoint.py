@@ -19,8 +19,10 @@ import orbax.checkpoint as ocp
 def _leaves_dict(tree) -> dict:
     # orbax refuses zero-size arrays (e.g. the empty state of an unused tree): those are rebuilt
     # from the abstract state on restore
+    # jax.Arrays stay as they are: orbax writes sharded (also multi-host) arrays shard by shard
     leaves = jax.tree_util.tree_leaves(tree)
-    return {f"leaf_{i:04d}": np.asarray(x) for i, x in enumerate(leaves) if np.size(x) > 0}
+    return {f"leaf_{i:04d}": x if isinstance(x, jax.Array) else np.asarray(x)
+            for i, x in enumerate(leaves) if np.size(x) > 0}
 
 
 def save(run_dir: Path, updates_done: int, runner_state, metrics: dict[str, np.ndarray]) -> Path:
@@ -29,7 +31,8 @@ def save(run_dir: Path, updates_done: int, runner_state, metrics: dict[str, np.n
     ckpt = ocp.StandardCheckpointer()
     ckpt.save(step_dir / "state", _leaves_dict(runner_state), force=True)
     ckpt.wait_until_finished()
-    np.savez(step_dir / "metrics.npz", **metrics)
+    if jax.process_index() == 0:
+        np.savez(step_dir / "metrics.npz", **metrics)
     return step_dir
 
 

@@ -40,6 +40,9 @@ DEFAULTS: dict[str, Any] = {
     "name": None,  # run folder name; default <config>-<ablation>-<timestamp>
     "resume": None,  # path of a run folder to continue from its last checkpoint
     "progress": True,  # show the progress bar
+    "devices": 1,  # devices to spread the runs over: a count or "all" (mrbt_jax.sharding)
+    "mesh": "auto",  # auto | runs | data | runs=R,data=D: which axis the devices split
+    "distributed": False,  # call jax.distributed.initialize() first (multi-host; one process per host)
 }
 
 ABLATION_CHOICES = ("task", "procedure", "rbt", "mrbt", "all")
@@ -159,6 +162,11 @@ def validate(cfg: dict) -> dict:
             raise ConfigError(f"{k} must be a positive int, got {cfg[k]!r}")
     if not isinstance(cfg["seed"], int):
         raise ConfigError(f"seed must be an int, got {cfg['seed']!r}")
+    if cfg["devices"] not in ("all",) and (isinstance(cfg["devices"], bool) or not isinstance(cfg["devices"], int)
+                                           or cfg["devices"] < 1):
+        raise ConfigError(f"devices must be a positive int or 'all', got {cfg['devices']!r}")
+    if not isinstance(cfg["distributed"], bool):
+        raise ConfigError(f"distributed must be true or false, got {cfg['distributed']!r}")
     from mrbt_jax.ppo import PRESETS, make_config
 
     if cfg["preset"] not in PRESETS:

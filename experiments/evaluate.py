@@ -32,9 +32,7 @@ def _restore(study, run_dir: Path):
     found = checkpoint.latest(run_dir)
     if found is None:
         raise SystemExit(f"error: {run_dir} has no checkpoint")
-    abstract = jax.eval_shape(lambda k, p: jax.vmap(study.trainer.init, in_axes=(0, study.params_axes))(k, p),
-                              study.keys(), study.params)
-    rs, _ = checkpoint.restore(found[1], abstract)
+    rs, _ = checkpoint.restore(found[1], study.abstract_state())
     return rs, found[0]
 
 
@@ -84,7 +82,7 @@ def main(argv=None):
         raise SystemExit(f"error: masks={masks!r}; valid: run, mrbt, none")
     episodes, greedy, seed = int(args.get("episodes", 100)), bool(args.get("greedy", False)), int(args.get("seed", 0))
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
-    study = build_study(saved["config"], int(saved["seeds"]))
+    study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))  # replay on one device
     rs, updates = _restore(study, run_dir)
     env, trainer, env_params, axes = deployment_env(study, masks)
     ev = jax.jit(jax.vmap(lambda p, k, ep: trainer.evaluate(p, k, ep, episodes, study.eval_max_steps, greedy),

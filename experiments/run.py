@@ -31,8 +31,10 @@ import numpy as np
 import yaml
 
 from experiments import checkpoint
-from experiments.config import ConfigError, resolve_config
+from experiments.config import DEFAULTS, ConfigError, resolve_config
 from experiments.study import build_study, default_seeds, run_dir_name
+from mrbt_jax import sharding as shd
+from mrbt_jax.sharding import MeshError
 
 WINDOW_KEYS = ("episodes", "successes", "return_sum", "length_sum", "reward_sum")
 LOSS_KEYS = ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")
@@ -88,6 +90,14 @@ def _progress(total, initial, enabled):
                 file=sys.stderr, desc="train")
 
 
+def start_runtime(cfg: dict):
+    """Multi-host: join the JAX distributed runtime before any device is touched (coordinator,
+    process count and id come from the cluster environment, e.g. SLURM, or JAX_COORDINATOR_* )."""
+    if cfg["distributed"] and not getattr(start_runtime, "done", False):
+        jax.distributed.initialize()
+        start_runtime.done = True
+
+
 def prepare(argv: list[str]):
     cfg = resolve_config(argv)
     if cfg["resume"] is not None:
@@ -95,13 +105,16 @@ def prepare(argv: list[str]):
         saved_path = run_dir / "config.yaml"
         if not saved_path.exists():
             raise ConfigError(f"resume={run_dir}: no config.yaml there (not a run folder)")
-        allowed = {"resume", "progress"}
+        allowed = {"resume", "progress", "devices", "mesh", "distributed"}  # where it runs, not what
         extra = [k.split("=")[0] for k in argv if k.split("=")[0] not in allowed]
         if extra:
             raise ConfigError(f"resume takes the run's own config; only {sorted(allowed)} may be given, got {extra}")
         saved = yaml.safe_load(saved_path.read_text())
-        cfg = {**saved["config"], "resume": str(run_dir), "progress": cfg["progress"]}
+        cfg = {**DEFAULTS, **saved["config"], "resume": str(run_dir),
+               **{k: cfg[k] for k in allowed - {"resume"}}}
+        start_runtime(cfg)
         return cfg, int(saved["seeds"]), run_dir
+    start_runtime(cfg)
     seeds = default_seeds(cfg)
     run_dir = Path(cfg["out"]) / (cfg["name"] or run_dir_name(cfg))
     if (run_dir / "checkpoints").exists():
@@ -116,23 +129,27 @@ def main(argv: list[str] | None = None) -> Path:
     except ConfigError as e:
         raise SystemExit(f"error: {e}") from None
     t_start = time.perf_counter()
-    study = build_study(cfg, seeds)
+    try:
+        study = build_study(cfg, seeds)
+    except MeshError as e:
+        raise SystemExit(f"error: {e}") from None
+    primary = jax.process_index() == 0  # multi-host: one process writes the run folder
     pcfg = study.ppo_cfg
     labels = study.run_labels()
     device = f"{jax.default_backend()} ({jax.devices()[0].device_kind})"
+    placement = shd.describe(study.mesh)
     run_dir.mkdir(parents=True, exist_ok=True)
     resolved = {"config": {k: v for k, v in cfg.items() if k != "resume"}, "seeds": seeds, "device": device,
                 "ablations": list(study.ablations), "ppo": dataclasses.asdict(pcfg), "spec": study.spec_path,
-                "jax": jax.__version__}
-    if cfg["resume"] is None:
+                "jax": jax.__version__, "placement": placement}
+    if cfg["resume"] is None and primary:
         (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
     print(f"run folder {run_dir}  device {device}  ablations {','.join(study.ablations)}  seeds {seeds}  "
-          f"{pcfg.num_updates} updates x {pcfg.steps_per_update} steps", file=sys.stderr)
+          f"{pcfg.num_updates} updates x {pcfg.steps_per_update} steps  on {placement}", file=sys.stderr)
 
     keys = study.keys()
     init = study.init_fn()
-    abstract = jax.eval_shape(lambda k, p: jax.vmap(study.trainer.init, in_axes=(0, study.params_axes))(k, p),
-                              keys, study.params)
+    abstract = study.abstract_state()
     done, metrics = 0, None
     found = checkpoint.latest(run_dir) if cfg["resume"] is not None else None
     if cfg["resume"] is not None and found is None:
@@ -140,9 +157,10 @@ def main(argv: list[str] | None = None) -> Path:
     if found:
         done, step_dir = found
         rs, metrics = checkpoint.restore(step_dir, abstract)
+        rs = study.place(rs)
         print(f"resumed from {step_dir} ({done} updates done)", file=sys.stderr)
     else:
-        rs = init(keys, study.params)
+        rs = study.place(init(keys, study.params))
 
     nu, spu = pcfg.num_updates, pcfg.steps_per_update
     chunk = chunk_size(nu, cfg["checkpoints"])
@@ -157,14 +175,15 @@ def main(argv: list[str] | None = None) -> Path:
             compile_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         rs, m = compiled[n](rs, study.params)
-        m = jax.device_get(m)
+        m = shd.gather(m)
         dt = time.perf_counter() - t0
         train_s += dt
         steps_trained += n * spu * study.num_runs
         metrics = m if metrics is None else {k: np.concatenate([metrics[k], m[k]], axis=1) for k in m}
         done += n
         checkpoint.save(run_dir, done, rs, metrics)
-        write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
+        if primary:
+            write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
         if bar is not None:
             last = _last_success(metrics, labels, study.ablations)
             bar.update(n * spu)
@@ -172,15 +191,17 @@ def main(argv: list[str] | None = None) -> Path:
                              **{f"sr[{a}]": f"{v:.2f}" for a, v in last.items()}})
     if bar is not None:
         bar.close()
-    write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
 
     # final evaluation with the training wrapper (masks as trained; see experiments.evaluate)
     t0 = time.perf_counter()
     eval_keys = jax.numpy.stack([jax.random.key(cfg["seed"] + 100_000 + s) for _ in study.ablations
                                  for s in range(seeds)])
-    ev = jax.device_get(study.eval_fn(cfg["eval_episodes"], bool(cfg["eval_greedy"]))(
+    ev = shd.gather(study.eval_fn(cfg["eval_episodes"], bool(cfg["eval_greedy"]))(
         rs.params, eval_keys, study.params))
     eval_s = time.perf_counter() - t0
+    if not primary:
+        return run_dir
+    write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
     per_run = [{"ablation": a, "seed": s, "success_rate": float(ev["success_rate"][i]),
                 "unfinished": int(ev["unfinished"][i]), "mean_length": float(ev["mean_length"][i])}
                for i, (a, s) in enumerate(labels)]
@@ -206,7 +227,7 @@ def main(argv: list[str] | None = None) -> Path:
         to_80[a] = None if not hit.size else {
             "env_steps": int(steps[hit[0]]),
             "train_wall_s_est": round(float(steps[hit[0]]) / (nu * spu) * train_s, 1) if train_s else None}
-    summary = {"device": device, "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
+    summary = {"device": device, "placement": placement, "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
                "compile_s": round(compile_s, 2), "train_s": round(train_s, 2),
                "env_steps_per_s": round(steps_trained / train_s, 1) if train_s else None,
                "eval_s": round(eval_s, 2), "wall_s": round(time.perf_counter() - t_start, 2),

@@ -16,6 +16,7 @@ import numpy as np
 
 from experiments.config import SPEC_DIR, ppo_config
 from mrbt_jax import ppo
+from mrbt_jax import sharding as shd
 from mrbt_jax.wrappers import ABLATIONS, AutoReset, MRBTWrapper
 
 
@@ -74,6 +75,7 @@ class Study:
     params: Any  # batched env params (or None: shared)
     params_axes: Any
     spec_path: str | None
+    mesh: Any = None  # jax.sharding.Mesh ("runs", "data") or None: one device
 
     @property
     def num_runs(self) -> int:
@@ -111,14 +113,35 @@ class Study:
 
         return init
 
+    def abstract_state(self):
+        keys = jax.ShapeDtypeStruct((self.num_runs,), jax.eval_shape(lambda: jax.random.key(0)).dtype)
+        return jax.eval_shape(lambda k, p: jax.vmap(self.trainer.init, in_axes=(0, self.params_axes))(k, p),
+                              keys, self.params)
+
+    def place(self, rs):
+        """Put a batched runner state on the mesh (a no-op on one device)."""
+        if self.mesh is None:
+            return rs
+        return shd.put(rs, shd.runner_state_shardings(rs, self.mesh))
+
+    def _vmap(self, fn, in_axes):
+        if self.mesh is None:
+            return jax.vmap(fn, in_axes=in_axes)
+        return jax.vmap(fn, in_axes=in_axes, spmd_axis_name=shd.RUNS)
+
     def run_fn(self, num_updates: int):
-        run = lambda rs, p: self.trainer.run(rs, p, num_updates)
-        return self._cached(("run", num_updates), lambda: jax.jit(jax.vmap(run, in_axes=(0, self.params_axes))))
+        run = self._vmap(lambda rs, p: self.trainer.run(rs, p, num_updates), (0, self.params_axes))
+        if self.mesh is None:
+            return self._cached(("run", num_updates), lambda: jax.jit(run))
+        # fixed output shardings, so a chunk's output state is a valid input of the next chunk
+        out = (shd.runner_state_shardings(self.abstract_state(), self.mesh),
+               jax.sharding.NamedSharding(self.mesh, jax.sharding.PartitionSpec(shd.RUNS)))
+        return self._cached(("run", num_updates), lambda: jax.jit(run, out_shardings=out))
 
     def eval_fn(self, episodes: int, greedy: bool):
         ev = lambda params, key, p: self.trainer.evaluate(params, key, p, episodes, self.eval_max_steps, greedy)
         return self._cached(("eval", episodes, greedy),
-                            lambda: jax.jit(jax.vmap(ev, in_axes=(0, 0, self.params_axes))))
+                            lambda: jax.jit(self._vmap(ev, (0, 0, self.params_axes))))
 
 
 def mission_vocab_of(env) -> int | None:
@@ -126,27 +149,37 @@ def mission_vocab_of(env) -> int | None:
     return len(codec.vocab) if codec is not None and hasattr(codec, "vocab") else None
 
 
+def study_mesh(cfg: dict, seeds: int):
+    """The device mesh of `devices=` / `mesh=` (None on one device)."""
+    pcfg = ppo_config(cfg)
+    return shd.make_mesh(cfg.get("devices", 1), cfg.get("mesh"), len(ablation_list(cfg)) * seeds, pcfg.num_envs)
+
+
 def build_study(cfg: dict, seeds: int) -> Study:
+    mesh = study_mesh(cfg, seeds)
     base = make_base_env(cfg)
     ablations = ablation_list(cfg)
     spec, spec_path = (None, None)
     if any(a != "task" for a in ablations):
         spec, spec_path = load_run_spec(cfg, base.task_space.name)
     wrapper = MRBTWrapper(base, spec, "all" if len(ablations) > 1 else ablations[0])
-    env = AutoReset(wrapper)
+    # each device of the mesh's data axis compacts and resets its own finished envs
+    env = AutoReset(wrapper, reset_groups=shd.data_size(mesh))
     pcfg = ppo_config(cfg)
     vocab = mission_vocab_of(base)
     if vocab is not None and "mission_vocab" not in cfg["ppo"]:
         pcfg = dataclasses.replace(pcfg, mission_vocab=vocab)
     check_mission_range(env, pcfg.mission_vocab)
-    trainer = ppo.make_trainer(pcfg, env)
+    trainer = ppo.make_trainer(pcfg, env, mesh)
     if len(ablations) > 1:
         per_run = [wrapper.params_for(a) for a in ablations for _ in range(seeds)]
         params = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *per_run)
         axes = 0
+        if mesh is not None:
+            params = shd.put(params, shd.run_axis_shardings(params, mesh))
     else:
         params, axes = wrapper.default_params, None
-    return Study(cfg, base, env, ablations, seeds, pcfg, trainer, params, axes, spec_path)
+    return Study(cfg, base, env, ablations, seeds, pcfg, trainer, params, axes, spec_path, mesh)
 
 
 def check_mission_range(env, vocab: int):

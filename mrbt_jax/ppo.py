@@ -28,6 +28,8 @@ import optax
 from flax import struct
 
 from mrbt_jax.networks import DEFAULT_MISSION_VOCAB, network_for, policy_inputs
+from mrbt_jax.sharding import data_size, env_constraint
+from mrbt_jax.wrappers import batch_step_of
 
 #: logit given to forbidden actions: finite, so 0 * log p stays 0 and gradients stay finite
 MASKED_LOGIT = -1e9
@@ -233,11 +235,18 @@ class Trainer(NamedTuple):
     evaluate: Callable  # (params, key, env_params, num_episodes, max_steps, greedy) -> dict
 
 
-def make_trainer(config: PPOConfig, env) -> Trainer:
-    """Build the pure functions of a PPO run on `env` (AutoReset-wrapped, see mrbt_jax.wrappers)."""
+def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
+    """Build the pure functions of a PPO run on `env` (AutoReset-wrapped, see mrbt_jax.wrappers).
+
+    `mesh` (mrbt_jax.sharding.make_mesh): the environments of the run are split over its "data"
+    axis and the parameters replicated; the program is otherwise the one-device program."""
     config.validate()
     A = env.num_actions
     N, T = config.num_envs, config.num_steps
+    if N % data_size(mesh):
+        raise ValueError(f"num_envs={N} does not split over the mesh's data axis ({data_size(mesh)} devices)")
+    on_data = env_constraint(mesh)
+    batched_step = batch_step_of(env)
 
     def make_optimizer():
         if config.anneal_lr:
@@ -258,6 +267,8 @@ def make_trainer(config: PPOConfig, env) -> Trainer:
         if not jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
             key = jax.random.wrap_key_data(key)
         key, k_net, k_env = jax.random.split(key, 3)
+        # not constrained to the mesh: place the result with sharding.runner_state_shardings (an
+        # init spread over XLA:CPU devices ran ~100x slower than one placed afterwards)
         obs, env_state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_env, N), env_params)
         params = network.init(k_net, policy_inputs(obs))
         return RunnerState(params=params, opt_state=tx.init(params), env_state=env_state, obs=obs, key=_raw_key(key),
@@ -269,8 +280,9 @@ def make_trainer(config: PPOConfig, env) -> Trainer:
         mask = action_mask_of(rs.obs, A)
         logits, value = network.apply(rs.params, policy_inputs(rs.obs))
         action, log_prob = sample_action(k_act, logits, mask)
-        obs, env_state, reward, term, trunc, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-            jax.random.split(k_env, N), rs.env_state, action, env_params)
+        # AutoReset.batch_step: the vmapped step, bit for bit, but resetting only the finished envs
+        obs, env_state, reward, term, trunc, info = on_data(batched_step(
+            jax.random.split(k_env, N), rs.env_state, action, env_params))
         done = term | trunc
         # bootstrap a time-limit cut with the value of the observation the episode ended in
         _, final_value = network.apply(rs.params, policy_inputs(info["final_obs"]))
@@ -283,7 +295,7 @@ def make_trainer(config: PPOConfig, env) -> Trainer:
                         ep_return=jnp.where(done, ep_return, 0.0), ep_length=jnp.where(done, ep_length, 0))
         rs = rs.replace(env_state=env_state, obs=obs, key=_raw_key(key),
                         ep_return=jnp.where(done, 0.0, ep_return), ep_length=jnp.where(done, 0, ep_length))
-        return rs, tr
+        return rs, on_data(tr)
 
     def update_epochs(rs: RunnerState, traj: Transition, advantages, returns):
         B = config.steps_per_update
@@ -370,9 +382,10 @@ def make_trainer(config: PPOConfig, env) -> Trainer:
     return Trainer(config, network, init, run, policy, evaluate)
 
 
-def make_train(config: PPOConfig, env, env_params=None) -> Callable:
-    """`train(key) -> (RunnerState, metrics)` for the whole budget; jit it, vmap it over seeds."""
-    trainer = make_trainer(config, env)
+def make_train(config: PPOConfig, env, env_params=None, mesh=None) -> Callable:
+    """`train(key) -> (RunnerState, metrics)` for the whole budget; jit it, vmap it over seeds
+    (with a mesh: `jax.vmap(train, spmd_axis_name="runs")`)."""
+    trainer = make_trainer(config, env, mesh)
 
     def train(key):
         rs = trainer.init(key, env_params)

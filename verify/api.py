@@ -168,7 +168,8 @@ def build_models(space: TaskSpace, subs: Sequence[SubtaskFormulas], config: Veri
     if space.name in fm.MODELS:
         bmc = fm.make_model(space.name, horizon=config.horizon)
         step = fm.make_model(space.name, horizon=2, free_start=True) if config.induction else None
-        return bmc, step, ["Fetch: over-approximating abstraction of the MuJoCo dynamics (verify/fetch_model.py)"]
+        return bmc, step, ["Fetch: over-approximating abstraction of the MuJoCo dynamics (verify/fetch_model.py); "
+                            "existential specs and first counterexample searches use its nominal sub-model"]
     if space.name not in mm.MODELS:
         raise NotImplementedError(f"no symbolic model for task space {space.name!r} yet "
                                   f"(models: {', '.join([*mm.MODELS, *fm.MODELS])})")

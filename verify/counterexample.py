@@ -180,11 +180,13 @@ def debug_prompt(spec: str, subtask: int | None, subtask_name: str | None, formu
     out += [f"{k}: {v}" for k, v in formulas.items()]
     out += ["", f"The specification requires: {SPEC_MEANING[spec]}.", f"What happened: {what_happened}"]
     if traj is not None:
+        grid = "size" in traj  # MiniGrid witnesses carry the grid size; Fetch ones a one-line state
         task = ", ".join(f"{k}={v}" for k, v in traj["task"].items()) or "(no task variables)"
         out += ["", f"Counterexample task: {task}; horizon H={traj['horizon']}.",
-                "Per-step predicate values (-1 = missing or occluded) and formula values:",
+                "Per-step predicate values (-1 = missing or occluded) and formula values:" if grid
+                else "Per-step predicate values (metres) and formula values:",
                 trajectory_table(traj, space, preds, labels)]
         shown = sorted({0, *[t for t in focus_steps if 0 <= t < len(traj["frames"])]})
         for t in shown:
-            out += ["", f"Grid at step {t}:", traj["frames"][t]]
+            out += ["", f"{'Grid' if grid else 'State'} at step {t}:", traj["frames"][t]]
     return "\n".join(out)

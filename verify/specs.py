@@ -84,11 +84,14 @@ class Checker:
         logic = getattr(model, "logic", "QF_FD")  # the Fetch model mixes reals and bit-vectors
         self.solver = z3.SolverFor(logic) if logic else z3.Solver()
         self.solver.add(model.constraints)
+        self._defs: list = []  # label definitions, shared with the existential solver
         self.psi: list[list] = []
         self.phi: list[list | None] = []
         for i, st in enumerate(self.subtasks):
             self.psi.append(self._define(f"psi{i}", st.completion))
             self.phi.append(self._define(f"phi{i}", st.proximity) if st.proximity is not None else None)
+        ex = None if getattr(model, "free_start", False) else getattr(model, "existential_constraints", None)
+        self._ex_base = None if ex is None else list(ex()) + self._defs
         self.step = None
         if step_model is not None:
             if not step_model.free_start or step_model.H != 2:
@@ -99,15 +102,18 @@ class Checker:
         out = []
         for t in range(self.m.H):
             b = z3.Bool(f"{name}_{t}")
-            self.solver.add(b == encode(f, self.m.views[t], self.m.space))
+            d = b == encode(f, self.m.views[t], self.m.space)
+            self.solver.add(d)
+            self._defs.append(d)
             out.append(b)
         return out
 
     # -- solver plumbing -----------------------------------------------------------------------
-    def _check(self, deadline: float):
+    def _check(self, deadline: float, solver=None):
+        solver = self.solver if solver is None else solver
         left_ms = int(max(1.0, (deadline - time.monotonic()) * 1000))
-        self.solver.set("timeout", left_ms)
-        return self.solver.check()
+        solver.set("timeout", left_ms)
+        return solver.check()
 
     def _blocking(self, model: z3.ModelRef):
         vs = self.m.decision_vars()
@@ -126,6 +132,14 @@ class Checker:
     def _forall(self, negation, timeout_s: float):
         """(verdict, model) for a universal spec whose violation is `negation`."""
         deadline = time.monotonic() + timeout_s
+        if self._ex_base is not None:
+            # a counterexample of the nominal sub-model (Fetch) is one of the model, and far cheaper to
+            # find: search there first with half the budget; only "no counterexample" needs the model
+            nominal = z3.Solver()
+            nominal.add(self._ex_base)
+            nominal.add(negation)
+            if self._check(time.monotonic() + timeout_s / 2, nominal) == z3.sat:
+                return "fail", nominal.model()
         self.solver.push()
         try:
             self.solver.add(negation)
@@ -139,27 +153,72 @@ class Checker:
             self.solver.pop()
 
     def _exists_n(self, prop, timeout_s: float, n: int | None = None):
-        """(verdict, solutions found, first model) for an exists-N-distinct spec."""
+        """(verdict, solutions found, first model) for an exists-N-distinct spec.
+
+        Models with a nominal sub-model (`existential_constraints`, Fetch) answer existential specs
+        on it, in a fresh solver per query (no push, so Z3 preprocesses the equalities away): each of
+        its witnesses is a trajectory of the full model. When the nominal model runs out of
+        solutions, the search continues on the full model (same blocking clauses), so "fail" is a
+        verdict about the full model. Such models may
+        also give `existential_hints`: constraint lists tried first as assumptions (simple witnesses,
+        e.g. "never close"), each dropped once unsatisfiable, and after each solution its action
+        sequence is tried first from another initial state (linear arithmetic only, near instant); a
+        solution under a hint is a solution of the query.
+        MiniGrid models have neither and use the shared unrolling inside push/pop."""
         n = self.N if n is None else n
         deadline = time.monotonic() + timeout_s
         found, first = 0, None
-        self.solver.push()
+        hints = []  # assumption literals of the model's search hints, tried first, dropped once unsat
+        blocks = []  # blocking clauses of the solutions found
+        if self._ex_base is not None:
+            solver, pushed = z3.Solver(), False
+            solver.add(self._ex_base)
+            for k, h in enumerate(getattr(self.m, "existential_hints", list)()):
+                lit = z3.Bool(f"hint_{k}")
+                solver.add(z3.Implies(lit, z3.And(h)))
+                hints.append(lit)
+        else:
+            solver, pushed = self.solver, True
+            solver.push()
         try:
-            self.solver.add(prop)
+            solver.add(prop)
             while found < n:
-                r = self._check(deadline)
+                r = None
+                for lit in list(hints):
+                    solver.set("timeout", int(max(1.0, (deadline - time.monotonic()) * 1000)))
+                    r = solver.check(lit)
+                    if r == z3.sat:
+                        break
+                    if r == z3.unsat:
+                        hints.remove(lit)
+                if r != z3.sat:
+                    r = self._check(deadline, solver)
+                if r == z3.unsat and not pushed:
+                    # the nominal sub-model has no more: ask the full model (push/pop on the shared
+                    # unrolling) for the rest, so that "fail" is a verdict about the model
+                    solver, pushed, hints = self.solver, True, []
+                    solver.push()
+                    solver.add(prop, *blocks)
+                    r = self._check(deadline, solver)
                 if r == z3.sat:
-                    mdl = self.solver.model()
+                    mdl = solver.model()
                     first = mdl if first is None else first
                     found += 1
-                    self.solver.add(self._blocking(mdl))
+                    blocks.append(self._blocking(mdl))
+                    solver.add(blocks[-1])
+                    if not pushed:  # next, try this plan from another initial state
+                        lit = z3.Bool(f"replan_{found}")
+                        solver.add(z3.Implies(lit, z3.And([a == mdl.eval(a, model_completion=True)
+                                                           for a in self.m.actions])))
+                        hints = [lit] + [h for h in hints if not str(h).startswith("replan_")]
                 elif r == z3.unsat:
                     return "fail", found, first
                 else:
                     return "inconclusive", found, first
             return "pass", found, first
         finally:
-            self.solver.pop()
+            if pushed:
+                solver.pop()
 
     # -- the five specifications ----------------------------------------------------------------
     def run(self, spec: str, subtask: int | None, timeout_s: float) -> CheckResult:
@@ -189,7 +248,7 @@ class Checker:
         return out
 
     def _preds_of(self, formulas) -> list[str]:
-        names = {"agent_pos", "agent_dir"}
+        names = {"agent_pos", "agent_dir", "grip_pos", "block_pos", "gripper_closed", "finger_width"}  # always shown
         for f in formulas:
             if f is not None:
                 names |= ir.predicates_used(f.expr)

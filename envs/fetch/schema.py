@@ -23,7 +23,8 @@ GOAL_TOLERANCE = 0.05
 
 
 def fetch_schema(target_colors: tuple[str, ...]):
-    pos = dict(kind="float", low=0.0, high=1.6)
+    # high: a block knocked off the table edge rolls past the workspace (seen: x 1.61)
+    pos = dict(kind="float", low=0.0, high=3.0)
     preds = [
         Predicate("grip_pos", dims=(3,), doc="gripper grip point (between the fingertips), world frame (m); "
                   "the grip stays inside the workspace x 1.10-1.50, y 0.45-1.05, z 0.42-0.95", **pos),

@@ -3,7 +3,7 @@
 Independent truth: trajectories of envs/fetch on MuJoCo's C engine (scripted expert, and the expert
 with pseudo-random actions mixed in); every consecutive pair of predicate states must be an allowed
 successor under the model's one-step rules, and every state must satisfy its bounds and the
-block_held definition.
+block_held definition. The specifications themselves are tested in test_fetch_specs.py.
 """
 
 from __future__ import annotations
@@ -13,11 +13,7 @@ import pytest
 import z3
 
 import envs.fetch  # noqa: F401  (registers the task spaces)
-from mrbt_jax.logic import parse_formula
-from mrbt_jax.schema import get_task_space
-from verify import VerifyConfig, verify_spec
 from verify import fetch_model as fm
-from verify.specs import Checker, SubtaskFormulas
 
 KEYS = ["grip_pos", "block_pos", "finger_width", "gripper_closed", "block_held"]
 
@@ -69,23 +65,19 @@ def test_expert_trajectories_are_model_trajectories(checker):
     assert not p0["gripper_closed"] and abs(p0["finger_width"] - fm.W_OPEN) < 1e-3
 
 
-def test_noisy_trajectories_mostly_model_trajectories(checker):
-    """With random actions mixed in, the block is dropped, pushed and thrown: every rule holds
-    except the free-block slide bound right after a block lands with momentum (known limitation,
-    docs/verification.md); that must stay rare."""
+def test_noisy_trajectories_are_model_trajectories(checker):
+    """With random actions mixed in, blocks are pushed, dropped, thrown and knocked off the table;
+    every transition must still be a model transition (the tolerances were calibrated on 8,151
+    transitions of 160 such episodes, docs/verification.md; these are fresh seeds)."""
     from envs.fetch.expert import run_expert_cengine
 
-    rec = run_expert_cengine("pickandplace2", 4, seed=1, record=True, policy=_noisy_expert())
-    trans = _transitions(rec, stride=6)
-    bad = []
+    rec = run_expert_cengine("pickandplace2", 6, seed=1, record=True, policy=_noisy_expert())
+    trans = _transitions(rec, stride=2)
+    assert len(trans) > 150
     for pre, a, post in trans:
-        v = checker.violations(pre, a, post)
+        assert checker.violations(pre, a, post) == [], (pre, a, post)
         assert checker.state_violations(post) == []
-        if v:
-            bad.append(v)
-    for v in bad:
-        assert all("b0_1 - b0_0" in r or "b1_1 - b1_0" in r for r in v), v  # only the x/y slide rule
-    assert len(bad) <= max(1, len(trans) // 100)
+    assert not rec["success"].all()  # the noise matters
 
 
 def test_a_wrong_step_is_rejected(checker):
@@ -97,19 +89,24 @@ def test_a_wrong_step_is_rejected(checker):
     assert checker.violations(pre, 1, good)  # wrong direction
     assert checker.violations(pre, 0, dict(good, block_pos=np.array([1.25, 0.65, 0.45])))  # block rises by itself
     assert checker.violations(pre, 0, dict(good, gripper_closed=True))  # a move does not close
-
-
-def _goal_checker(name, formula, horizon=6):
-    space = get_task_space(name)
-    m = fm.make_model(name, horizon=horizon)
-    sub = SubtaskFormulas("const", parse_formula(formula, space), parse_formula(formula, space))
-    return Checker(m, [sub], n_distinct=3)
-
-
-def test_constant_true_fails_nontriviality():
-    c = _goal_checker("pickandplace", "abs(grip_pos[0] - grip_pos[0]) <= 0.0")
-    assert c.run("completion_nontriviality", 0, 30.0).verdict == "fail"
-    assert c.run("proximity_nontriviality", 0, 30.0).verdict == "fail"
+    # a free block next to closed fingers rises at most RISE_SQ (0.02) per step, not 0.06 (old push zone)
+    near = dict(pre, grip_pos=np.array([1.25, 0.65, 0.43]), gripper_closed=True, finger_width=0.07)
+    up = dict(near, grip_pos=np.array([1.25, 0.65, 0.43 + 0.0166]), finger_width=0.062)  # closing, not held yet
+    assert checker.violations(near, 4, dict(up, block_pos=np.array([1.25, 0.65, 0.425 + 0.015]))) == []
+    assert checker.violations(near, 4, dict(up, block_pos=np.array([1.25, 0.65, 0.425 + 0.03])))
+    # ... and with open fingers it does not rise off the table at all
+    up_open = dict(up, gripper_closed=False, finger_width=0.1)
+    assert checker.violations(dict(near, gripper_closed=False, finger_width=0.1), 4,
+                              dict(up_open, block_pos=np.array([1.25, 0.65, 0.425 + 0.015])))
+    # a grasp does not start on a block that jumps into the fingers
+    grab = dict(near, block_pos=np.array([1.25, 0.65 + 0.03, 0.425]))
+    held = dict(near, block_pos=np.array([1.25, 0.65, 0.425]), finger_width=0.05, block_held=True)
+    assert checker.violations(grab, 7, held)
+    assert checker.violations(dict(grab, block_pos=np.array([1.25, 0.65 + 0.015, 0.425])), 7, held) == []
+    # a free block falls at most FALL_MAX (0.15 m) per step
+    air = dict(pre, block_pos=np.array([1.25, 0.65, 0.7]))
+    assert checker.violations(air, 0, dict(good, block_pos=np.array([1.25, 0.65, 0.58]))) == []
+    assert checker.violations(air, 0, dict(good, block_pos=np.array([1.25, 0.65, 0.5])))
 
 
 def test_reset_covers_both_targets_and_starts_open():
@@ -123,15 +120,3 @@ def test_reset_covers_both_targets_and_starts_open():
         s.pop()
     s.add(m.states[0].closed)
     assert s.check() == z3.unsat  # the simulator starts open
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["pickandplace", "pickandplace2"])
-def test_shipped_specs(name):
-    report = verify_spec(f"experiments/specs/{name}.yaml", VerifyConfig(timeout_s=60.0))
-    got = {(r.spec, r.subtask): r.verdict for r in report.results}
-    # see docs/verification.md (Fetch): the model finds real counterexamples for the shipped specs
-    assert got[("completion_nontriviality", 0)] == "pass"
-    assert got[("maximal_reward", None)] == "pass"
-    for r in report.failures:
-        assert r.counterexample is not None or r.debug_prompt
