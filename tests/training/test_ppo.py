@@ -129,7 +129,7 @@ def test_short_training_learns_and_is_deterministic():
     trainer = ppo.make_trainer(cfg, env)
     train = jax.jit(ppo.make_train(cfg, env))
     rs, m = train(jax.random.key(0))
-    rs0 = trainer.init(jax.random.key(0))
+    rs0 = jax.jit(trainer.init)(jax.random.key(0))  # jitted: eager op-by-op dispatch can stall XLA:CPU
     ev = jax.jit(trainer.evaluate, static_argnums=(3, 4, 5))
     random_sr = float(ev(rs0.params, jax.random.key(5), None, 512, 30, False)["success_rate"])
     trained_sr = float(ev(rs.params, jax.random.key(5), None, 512, 30, False)["success_rate"])
@@ -149,7 +149,8 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     cfg = ppo.make_config("fast", **{**SMALL, "total_steps": 16 * 64 * 4})
     trainer = ppo.make_trainer(cfg, env)
     run = jax.jit(trainer.run, static_argnums=2)
-    rs0 = trainer.init(jax.random.key(3))
+    init = jax.jit(trainer.init)  # jitted: eager op-by-op dispatch stalled XLA:CPU (jax 0.10.2) once in CI
+    rs0 = init(jax.random.key(3))
     full, m_full = run(rs0, None, 4)
     half, m_a = run(rs0, None, 2)
     # through an orbax checkpoint, as experiments.run resume does
@@ -165,6 +166,6 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     # vmapped over seeds: seed i of the batch equals the single run with key i
     keys = jax.random.split(jax.random.key(1), 2)
     _, mv = jax.jit(jax.vmap(ppo.make_train(cfg, env)))(keys)
-    _, m1 = run(trainer.init(keys[1]), None, 4)
+    _, m1 = run(init(keys[1]), None, 4)
     np.testing.assert_allclose(np.asarray(mv["v_loss"][1]), np.asarray(m1["v_loss"]), rtol=1e-5)
     np.testing.assert_array_equal(np.asarray(mv["episodes"][1]), np.asarray(m1["episodes"]))
