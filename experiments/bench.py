@@ -154,7 +154,8 @@ def make_ours(task, n, steps, mrbt, autoreset=True):
     import jax
 
     from experiments.baselines.jax_peers import Rollout, random_scan
-    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+    from experiments.bench_env import spread_step_counts
+    from mrbt_jax.wrappers import AutoReset, MRBTWrapper, batch_step_of
 
     env = make_base_env(task)
     meta = {"library": "mrbt-jax", "env_id": f"envs.make({task!r})", "observation": "egocentric 7x7x3 + mission"}
@@ -172,22 +173,14 @@ def make_ours(task, n, steps, mrbt, autoreset=True):
     def init(key):
         k_reset, k_spread = jax.random.split(key)
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_reset, n), params)
-        if autoreset:
-            # batch_step pays a reset only where an episode ends: spread the initial step counts
-            # over [0, max_steps) so a short timed call sees resets at the steady-state rate (random
-            # actions almost always run to the time limit) instead of none at all
-            counts = jax.random.randint(k_spread, (n,), 0, max_steps)
-            if hasattr(state, "env_state"):  # MRBTWrapper
-                state = state.replace(env_state=state.env_state.replace(step_count=counts))
-            else:
-                state = state.replace(step_count=counts)
+        if autoreset:  # batch_step pays a reset only where an episode ends
+            state = spread_step_counts(state, k_spread, max_steps)
         return obs, state
 
     def step_all(carry, actions, key):
         _, state = carry
         # AutoReset.batch_step (issue 7): same results as the vmapped step, resets only finished envs
-        obs, state, reward, _, _, _ = getattr(env, "batch_step", jax.vmap(env.step, in_axes=(0, 0, 0, None)))(
-            jax.random.split(key, n), state, actions, params)
+        obs, state, reward, _, _, _ = batch_step_of(env)(jax.random.split(key, n), state, actions, params)
         return (obs, state), reward
 
     return Rollout(init, random_scan(step_all, env.num_actions, n, steps), meta)

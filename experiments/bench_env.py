@@ -58,18 +58,23 @@ def wrap(name, env, mrbt: bool, mode: str, reset_chunk):
     return AutoReset(env, reset_chunk=None if mode == "plain" else reset_chunk)
 
 
+def spread_step_counts(states, key, max_steps: int):
+    """Batched env states with step counts uniform over [0, max_steps): episodes then end at the
+    steady-state rate from the first step (random actions almost always run to the time limit), so
+    a short timed call of an auto-reset that resets only finished envs still sees resets."""
+    n = jax.tree_util.tree_leaves(states)[0].shape[0]
+    counts = jax.random.randint(key, (n,), 0, max_steps)
+    if hasattr(states, "env_state"):  # MRBTWrapper
+        return states.replace(env_state=states.env_state.replace(step_count=counts))
+    return states.replace(step_count=counts)
+
+
 def make_rollout(env, num_envs: int, steps: int, mode: str = "chunked", desync: bool = True):
     """env: an AutoReset; mode "plain" vmaps its per-env step, "chunked" uses its batch_step."""
     params = env.default_params
     v_reset = jax.vmap(env.reset, in_axes=(0, None))
     v_step = jax.vmap(env.step, in_axes=(0, 0, 0, None)) if mode == "plain" else env.batch_step
     max_steps = int(params.max_steps)
-
-    def desynchronise(states, key):
-        counts = jax.random.randint(key, (num_envs,), 0, max_steps)
-        if hasattr(states, "env_state"):  # MRBTWrapper
-            return states.replace(env_state=states.env_state.replace(step_count=counts))
-        return states.replace(step_count=counts)
 
     def body(carry, _):
         key, obs, states = carry
@@ -85,7 +90,7 @@ def make_rollout(env, num_envs: int, steps: int, mode: str = "chunked", desync: 
         k0, k1, key = jax.random.split(key, 3)
         obs, states = v_reset(jax.random.split(k0, num_envs), params)
         if desync:
-            states = desynchronise(states, k1)
+            states = spread_step_counts(states, k1, max_steps)
         (_, obs, states), out = jax.lax.scan(body, (key, obs, states), None, length=steps)
         return jnp.sum(out) + sum(jnp.sum(x).astype(jnp.float32) for x in jax.tree_util.tree_leaves(obs))
 

@@ -20,6 +20,7 @@ devices of every host.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -117,9 +118,8 @@ def runner_state_shardings(rs, mesh: Mesh, batched: bool = True):
         return leaf
 
     per_env = {"env_state", "obs", "ep_return", "ep_length"}
-    return rs.replace(**{name: jax.tree_util.tree_map(spec(name in per_env), getattr(rs, name))
-                         for name in ("params", "opt_state", "env_state", "obs", "key", "ep_return", "ep_length",
-                                      "update")})
+    return rs.replace(**{f.name: jax.tree_util.tree_map(spec(f.name in per_env), getattr(rs, f.name))
+                         for f in dataclasses.fields(rs)})
 
 
 def run_axis_shardings(tree, mesh: Mesh):

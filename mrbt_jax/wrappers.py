@@ -256,10 +256,6 @@ class AutoReset:
             return max(1, -(-num_envs // AUTO_RESET_CHUNK_DIVISOR))
         return min(self.reset_chunk, num_envs)
 
-    def batch_reset(self, keys, params):
-        """``jax.vmap(reset, in_axes=(0, None))``, for symmetry with ``batch_step``."""
-        return jax.vmap(self.env.reset, in_axes=(0, None))(keys, params)
-
     def batch_step(self, keys, states, actions, params):
         """``jax.vmap(self.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)``, bit for
         bit, resetting only the envs whose episode ended (see the class docstring)."""
