@@ -4,7 +4,7 @@
         [min_log2=8] [max_log2=20] [log2_step=2] [log2s=8,13,16] [tasks=doorkey,lockedroom]
         [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432]
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
-        [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
+        [z3_steps=1000] [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
         [train_budget_s=0]
     python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png from it
 
@@ -15,7 +15,10 @@ Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside l
   skipped with a message when missing). Each rollout runs T = clamp(target_steps / n, 16, steps)
   steps per call; the carry keeps each library's observation so nothing is dead-code eliminated.
 - env, Python workloads (python=1): the paper's stack, Farama minigrid stepped in Python with and
-  without the Python MRBT (one env, then gymnasium AsyncVectorEnv over one process per core).
+  without the Python MRBT (one env, then gymnasium AsyncVectorEnv over one process per core), and
+  `farama+mrbt+z3`: one env whose MRBT formulas are each decided by a fresh Z3 solver per step,
+  as the authors' code labels (z3_steps steps; still cheaper than theirs, which labels every
+  predicate each step where our lazy tick reads only the ticked leaves' formulas).
 - train: full masked PPO (mrbt_jax.ppo, `fast` preset losses: 64 steps per env, 4 minibatches,
   4 epochs) with MRBT on LockedRoom at 2^train_log2s envs, `train_updates` updates per call.
 
@@ -41,13 +44,13 @@ from pathlib import Path
 
 WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
 TASKS = ("doorkey", "lockedroom")
-PYTHON_WORKLOADS = ("farama", "farama+mrbt", "farama-vec", "farama-vec+mrbt")
+PYTHON_WORKLOADS = ("farama", "farama+mrbt", "farama+mrbt+z3", "farama-vec", "farama-vec+mrbt")
 
 OPTS = {
     "suite": "all", "device": "cpu", "out": "results/bench", "min_log2": "8", "max_log2": "20",
     "log2_step": "2", "log2s": "", "tasks": ",".join(TASKS), "workloads": ",".join(WORKLOADS),
     "steps": "256", "target_steps": str(2**25), "min_steps": "16", "repeats": "3", "autoreset": "1",
-    "order": "asc", "budget_s": "0", "python": "1", "python_steps": "3000", "vector_workers": "auto",
+    "order": "asc", "budget_s": "0", "python": "1", "python_steps": "3000", "z3_steps": "1000", "vector_workers": "auto",
     "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
     "plot": "",
@@ -79,7 +82,7 @@ def parse_opts(argv):
         if bad:
             raise BenchError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "repeats", "python_steps",
-              "vector_steps", "train_updates"):
+              "z3_steps", "vector_steps", "train_updates"):
         try:
             if int(opts[k]) < (0 if k == "min_log2" else 1):
                 raise ValueError
@@ -347,10 +350,12 @@ def python_suite(opts, log):
         spec, where = spec_for(task)
         data = spec_mapping(spec)
         for w in PYTHON_WORKLOADS:
-            with_mrbt = w.endswith("+mrbt")
+            with_mrbt = "+mrbt" in w
             try:
                 if w.startswith("farama-vec"):
                     r = farama.run_vector(task, workers, int(opts["vector_steps"]), data if with_mrbt else None)
+                elif w.endswith("+z3"):
+                    r = farama.run_single(task, int(opts["z3_steps"]), data, z3=True)
                 else:
                     r = farama.run_single(task, steps, data if with_mrbt else None)
             except Exception as e:  # noqa: BLE001
@@ -520,12 +525,16 @@ def render_markdown(result) -> str:
         md += [f"| {r['task']} | {r['workload']} | {r['envs']} | "
                f"{_fmt(r['steps_per_s']) if r['status'] == 'ok' else r['status']} | {r['steps']} |" for r in py_rows]
         for task in sorted({r["task"] for r in py_rows}):
-            paper = [r for r in py_rows if r["task"] == task and r["workload"] == "farama+mrbt"]
             ours = [r for r in env_rows if r["task"] == task and r["workload"] == "ours+mrbt" and r["status"] == "ok"]
-            if paper and ours:
-                best = max(ours, key=lambda r: r["steps_per_s"])
-                md.append(f"\n{task}: best ours+mrbt ({_fmt(best['steps_per_s'])} steps/s at {best['envs']} envs) = "
-                          f"{best['steps_per_s'] / paper[0]['steps_per_s']:.3g}x one Farama env + Python MRBT.")
+            if not ours:
+                continue
+            best = max(ours, key=lambda r: r["steps_per_s"])
+            for w, what in (("farama+mrbt", "one Farama env + Python MRBT"),
+                            ("farama+mrbt+z3", "one Farama env + Python MRBT with Z3 labels")):
+                paper = [r for r in py_rows if r["task"] == task and r["workload"] == w and r["status"] == "ok"]
+                if paper:
+                    md.append(f"\n{task}: best ours+mrbt ({_fmt(best['steps_per_s'])} steps/s at {best['envs']} envs) = "
+                              f"{best['steps_per_s'] / paper[0]['steps_per_s']:.3g}x {what}.")
         md.append("")
     tr = [r for r in rows if r["suite"] == "train"]
     if tr:

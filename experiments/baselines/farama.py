@@ -2,7 +2,8 @@
 
 Workloads (random uniform actions, episodes reset when they end):
 - one env stepped in a Python loop, raw or wrapped by `MRBTRewardWrapper` (the paper's stack:
-  each step labels the Farama state in Python and ticks the Python MRBT);
+  each step labels the Farama state in Python and ticks the Python MRBT; with `z3=True` every
+  formula the tick reads is decided by a fresh Z3 solver, as the authors' code does);
 - gymnasium `AsyncVectorEnv` over worker processes (as many as cores), the wrapper running inside
   each worker as an SB3-style reward wrapper would.
 
@@ -98,9 +99,10 @@ class _Codecs:
         return cls.cache[name]
 
 
-def make_env(name: str, spec_data=None):
+def make_env(name: str, spec_data=None, z3: bool = False):
     """A Farama env for task space `name`; with spec_data (a spec mapping), wrapped by the
-    paper's-stack MRBT. Module-level so that vector-env workers can build it."""
+    paper's-stack MRBT (formulas decided by Z3 if `z3`). Module-level so that vector-env workers
+    can build it."""
     if multiprocessing.parent_process() is not None:
         # a vector-env worker: the labeller imports mrbt_jax (and so jax); keep each worker off the
         # accelerator, or every process would initialise the GPU and claim its memory
@@ -110,7 +112,9 @@ def make_env(name: str, spec_data=None):
     if spec_data is not None:
         from mrbt_jax.spec import load_spec
 
-        env = MRBTRewardWrapper(env, name, load_spec(spec_data))
+        env = MRBTRewardWrapper(env, name, load_spec(spec_data), z3=z3)
+    elif z3:
+        raise ValueError("z3=True labels the MRBT's formulas: it needs spec_data")
     return env
 
 
@@ -122,13 +126,18 @@ def _mrbt_wrapper_base():
 class MRBTRewardWrapper(_mrbt_wrapper_base()):
     """Replaces the reward with MRBT reward + binary task reward; the mask goes to info."""
 
-    def __init__(self, env, task_space_name: str, spec):
+    def __init__(self, env, task_space_name: str, spec, z3: bool = False):
         from experiments.baselines.python_mrbt import PythonMRBT
 
         super().__init__(env)
         self.codec = _Codecs.get(task_space_name)
         self.var_names = list(_task_space(task_space_name).task_vars)
-        self.mrbt = PythonMRBT(spec)
+        if z3:
+            from experiments.baselines.z3_labels import Z3Labels
+
+            self.mrbt = PythonMRBT(spec, evaluate=Z3Labels(spec.space))
+        else:
+            self.mrbt = PythonMRBT(spec)
 
     def _label_view(self):
         u = self.env.unwrapped
@@ -151,9 +160,9 @@ class MRBTRewardWrapper(_mrbt_wrapper_base()):
         return obs, reward + float(success), terminated, truncated, info
 
 
-def run_single(name: str, steps: int, spec_data=None, seed: int = 0) -> dict:
+def run_single(name: str, steps: int, spec_data=None, seed: int = 0, z3: bool = False) -> dict:
     """One Farama env stepped `steps` times in Python with random actions."""
-    env = make_env(name, spec_data)
+    env = make_env(name, spec_data, z3=z3)
     rng = np.random.default_rng(seed)
     actions = rng.integers(0, env.action_space.n, size=steps)
     env.reset(seed=seed)

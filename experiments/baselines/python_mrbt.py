@@ -7,7 +7,9 @@ succeeds the tick moves on to subtask i+1, otherwise the go-to leaf MB(phi_i) is
 (Running <-> Success, +-0.5) and, when it succeeds, the interaction leaf MB(bottom) (always
 Running, pays nothing). The tick stops at the first Running subtree; the mask is that of the last
 ticked leaf, all actions once every condition holds. Leaves not ticked keep their state (lazy).
-Formulas are evaluated only when their leaf is ticked, one Python call each.
+Formulas are evaluated only when their leaf is ticked, one call each: `logic.evaluate` by default,
+or any `evaluate(formula, preds, task) -> bool`, e.g. `z3_labels.Z3Labels` (the authors' Z3 check
+per label).
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ SWITCH = 0.5
 
 
 class PythonMRBT:
-    def __init__(self, spec):
+    def __init__(self, spec, evaluate=evaluate):
+        self.evaluate = evaluate
         actions = tuple(spec.space.actions)
         self.formulas = spec.formulas()  # [(completion psi_i, proximity phi_i)]
         self.full_mask = (True,) * len(actions)
@@ -41,7 +44,7 @@ class PythonMRBT:
         """One tick on the state's predicates -> (reward, mask tuple of bools)."""
         reward = 0.0
         for i, (psi, phi) in enumerate(self.formulas):
-            done = bool(evaluate(psi, preds, task))
+            done = bool(self.evaluate(psi, preds, task))
             if done and self.cond[i] != SUCCESS:
                 reward += SWITCH
             elif not done and self.cond[i] == SUCCESS:
@@ -49,7 +52,7 @@ class PythonMRBT:
             self.cond[i] = SUCCESS if done else FAILURE
             if done:
                 continue  # the Fallback succeeds: the root Sequence ticks the next subtask
-            near = bool(evaluate(phi, preds, task))
+            near = bool(self.evaluate(phi, preds, task))
             if near and self.nav[i] != SUCCESS:
                 reward += SWITCH
             elif not near and self.nav[i] == SUCCESS:

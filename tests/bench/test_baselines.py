@@ -133,3 +133,29 @@ def test_placeholders_only_for_missing_packages_and_fail_when_used():
     finally:
         for k in [k for k in sys.modules if k.startswith(name)]:
             del sys.modules[k]
+
+
+@pytest.mark.parametrize("task", ["lockedroom", "doorkey"])
+def test_z3_labels_agree_with_python_evaluate(task):
+    """The authors'-stack labeller (a fresh Z3 solver per formula) against `logic.evaluate`, on
+    every formula of the spec over random predicate states; the Z3-labelled tick then gives the
+    same rewards and masks as the plain Python tick."""
+    from experiments.baselines.z3_labels import Z3Labels
+    from mrbt_jax.logic import evaluate
+
+    spec, _ = spec_for(task)
+    task_vars = {"key_color": 1, "room_color": 2, "door_color": 1} if task == "lockedroom" else {}
+    z3_eval = Z3Labels(spec.space)
+    formulas = [f for pair in spec.formulas() for f in pair]
+    seq = _random_preds(np.random.default_rng(2), 60)
+    verdicts = {True: 0, False: 0}
+    for preds in seq:
+        for f in formulas:
+            want = bool(evaluate(f, preds, task_vars))
+            assert z3_eval(f, preds, task_vars) == want
+            verdicts[want] += 1
+    assert min(verdicts.values()) > 10  # both verdicts exercised
+    plain, with_z3 = PythonMRBT(spec), PythonMRBT(spec, evaluate=Z3Labels(spec.space))
+    assert plain.reset(seq[0], task_vars) == with_z3.reset(seq[0], task_vars)
+    for preds in seq[1:]:
+        assert plain.tick(preds, task_vars) == with_z3.tick(preds, task_vars)

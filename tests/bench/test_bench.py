@@ -41,7 +41,7 @@ def test_env_suite_paper_stack_and_peers(tmp_path):
     """One tiny run: the paper's stack in Python, ours+mrbt, and the peers (or their skip notes)."""
     out = tmp_path / "b"
     bench.main(["suite=env", f"out={out}", "workloads=ours+mrbt,xminigrid,navix", "python_steps=30",
-                "vector_workers=2", "vector_steps=5", *TINY], log=lambda *_: None)
+                "z3_steps=20", "vector_workers=2", "vector_steps=5", *TINY], log=lambda *_: None)
     result, md = _load(out)
     rows = {r["workload"]: r for r in result["rows"]}
     r = rows["ours+mrbt"]
@@ -59,9 +59,9 @@ def test_env_suite_paper_stack_and_peers(tmp_path):
     assert set(py) == set(bench.PYTHON_WORKLOADS)
     assert all(r["status"] == "ok" and r["steps_per_s"] > 0 for r in py.values())
     assert py["farama-vec+mrbt"]["envs"] == 2 and py["farama-vec+mrbt"]["steps"] == 10
-    assert py["farama+mrbt"]["steps"] == 30
+    assert py["farama+mrbt"]["steps"] == 30 and py["farama+mrbt+z3"]["steps"] == 20
     assert "## lockedroom: env steps/s" in md and "| ours+mrbt |" in md
-    assert "x one Farama env + Python MRBT" in md
+    assert "x one Farama env + Python MRBT." in md and "x one Farama env + Python MRBT with Z3 labels." in md
     assert not (out / "bench.partial.json").exists()
     # re-rendering from the JSON alone reproduces the report
     (out / "bench.md").unlink()
