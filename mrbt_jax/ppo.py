@@ -29,7 +29,7 @@ from flax import struct
 
 from mrbt_jax.networks import DEFAULT_MISSION_VOCAB, network_for, policy_inputs
 from mrbt_jax.sharding import data_size, env_constraint
-from mrbt_jax.wrappers import batch_step_of
+from mrbt_jax.wrappers import AutoReset, batch_step_of
 
 #: logit given to forbidden actions: finite, so 0 * log p stays 0 and gradients stay finite
 MASKED_LOGIT = -1e9
@@ -362,12 +362,13 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         env_params = env.default_params if env_params is None else env_params
         key, k_reset = jax.random.split(key)
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_reset, num_episodes), env_params)
+        env_step = first_episode_step(env)
 
         def step(carry, _):
             obs, state, key, ended, success, length = carry
             key, k_act, k_env = jax.random.split(key, 3)
             action = policy(params, obs, k_act, greedy)
-            obs, state, _, term, trunc, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
+            obs, state, _, term, trunc, info = jax.vmap(env_step, in_axes=(0, 0, 0, None))(
                 jax.random.split(k_env, num_episodes), state, action, env_params)
             done = (term | trunc) & ~ended
             success = success | (done & info["success"])
@@ -380,6 +381,17 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         return dict(success_rate=success.mean(), unfinished=jnp.sum(~ended), mean_length=length.mean())
 
     return Trainer(config, network, init, run, policy, evaluate)
+
+
+def first_episode_step(env):
+    """The per-env step `evaluate` uses. Only each env's first episode counts there, so an
+    AutoReset wrapper's reset (under vmap a fresh layout for every env on every step) is dropped:
+    the inner env steps with the key AutoReset.step would hand it, so every first episode is the
+    same, step for step, as through AutoReset."""
+    if isinstance(env, AutoReset):
+        inner = env.env
+        return lambda key, state, action, params: inner.step(jax.random.split(key)[0], state, action, params)
+    return env.step
 
 
 def make_train(config: PPOConfig, env, env_params=None, mesh=None) -> Callable:

@@ -169,3 +169,45 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     _, m1 = run(init(keys[1]), None, 4)
     np.testing.assert_allclose(np.asarray(mv["v_loss"][1]), np.asarray(m1["v_loss"]), rtol=1e-5)
     np.testing.assert_array_equal(np.asarray(mv["episodes"][1]), np.asarray(m1["episodes"]))
+
+
+def test_evaluate_skips_autoreset_but_replays_the_same_first_episodes():
+    """evaluate() steps the env inside AutoReset directly (no per-step reset); each first
+    episode must be step for step the one AutoReset.step produces from the same keys."""
+    from envs.minigrid.lockedroom import LockedRoom
+    from mrbt_jax.spec import load_spec, shipped_spec_path
+
+    env = AutoReset(MRBTWrapper(LockedRoom(), load_spec(shipped_spec_path("lockedroom")), "rbt"))
+    params = env.default_params.replace(max_steps=15)  # truncations inside the 40 steps: AutoReset resets
+    n, steps = 16, 40
+    key = jax.random.key(7)
+    actions = jax.random.randint(jax.random.key(8), (steps, n), 0, env.num_actions)
+    fast_step = ppo.first_episode_step(env)
+    assert fast_step is not env.step
+
+    @jax.jit
+    def both(key):
+        _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, n), params)
+
+        def body(carry, xs):
+            s_ref, s_fast, ended = carry
+            a, k = xs
+            keys = jax.random.split(k, n)
+            _, s_ref, r_ref, te_ref, tr_ref, i_ref = jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, s_ref, a, params)
+            _, s_fast, r_f, te_f, tr_f, i_f = jax.vmap(fast_step, in_axes=(0, 0, 0, None))(keys, s_fast, a, params)
+            live = ~ended
+            out = (live, r_ref, r_f, te_ref | tr_ref, te_f | tr_f, i_ref["success"], i_f["success"],
+                   s_ref.env_state.agent_pos, s_fast.env_state.agent_pos, s_ref.reactive, s_fast.reactive)
+            return (s_ref, s_fast, ended | te_ref | tr_ref), out
+
+        _, out = jax.lax.scan(body, (state, state, jnp.zeros((n,), bool)), (actions, jax.random.split(key, steps)))
+        return out
+
+    live, r_ref, r_f, d_ref, d_f, s_ref, s_f, p_ref, p_f, t_ref, t_f = jax.device_get(both(key))
+    for ref, fast in ((r_ref, r_f), (d_ref, d_f), (s_ref, s_f)):
+        np.testing.assert_array_equal(ref[live], fast[live])
+    going_on = live & ~d_ref  # after an episode's last step AutoReset holds the next episode's state
+    for ref, fast in ((p_ref, p_f), (t_ref, t_f)):
+        np.testing.assert_array_equal(ref[going_on], fast[going_on])
+    assert d_ref.any() and not live.all()  # episodes ended (and AutoReset reset them)
+    assert live.sum() >= n * 15 and len(np.unique(p_ref[live], axis=0)) > n  # every first episode ran and moved
