@@ -50,7 +50,8 @@ OPTS = {
     "suite": "all", "device": "cpu", "out": "results/bench", "min_log2": "8", "max_log2": "20",
     "log2_step": "2", "log2s": "", "tasks": ",".join(TASKS), "workloads": ",".join(WORKLOADS),
     "steps": "256", "target_steps": str(2**25), "min_steps": "16", "repeats": "3", "autoreset": "1",
-    "order": "asc", "budget_s": "0", "python": "1", "python_steps": "3000", "z3_steps": "1000", "vector_workers": "auto",
+    "order": "asc", "budget_s": "0", "python": "1", "python_steps": "3000", "z3_steps": "1000",
+    "vector_workers": "auto",
     "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
     "plot": "",
@@ -533,8 +534,8 @@ def render_markdown(result) -> str:
                             ("farama+mrbt+z3", "one Farama env + Python MRBT with Z3 labels")):
                 paper = [r for r in py_rows if r["task"] == task and r["workload"] == w and r["status"] == "ok"]
                 if paper:
-                    md.append(f"\n{task}: best ours+mrbt ({_fmt(best['steps_per_s'])} steps/s at {best['envs']} envs) = "
-                              f"{best['steps_per_s'] / paper[0]['steps_per_s']:.3g}x {what}.")
+                    md.append(f"\n{task}: best ours+mrbt ({_fmt(best['steps_per_s'])} steps/s at "
+                              f"{best['envs']} envs) = {best['steps_per_s'] / paper[0]['steps_per_s']:.3g}x {what}.")
         md.append("")
     tr = [r for r in rows if r["suite"] == "train"]
     if tr:
