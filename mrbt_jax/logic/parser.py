@@ -173,7 +173,8 @@ class _Checker:
         if n in _FUNCTIONS:
             self.err(node, f"{n} is a function and must be called: {_FUNCTIONS[n]}")
         if n.startswith("__"):
-            self.err(node, f"name {n!r} is not allowed", "formulas can only name predicates, task variables and constants")
+            self.err(node, f"name {n!r} is not allowed",
+                     "formulas can only name predicates, task variables and constants")
         self.err(node, f"unknown name {n!r}", self.suggest(n, self.names()) or
                  f"known predicates: {', '.join(p.name for p in self.schema.predicates)}")
 

@@ -59,11 +59,13 @@ def render_dot(tree: Node) -> str:
         counter[0] += 1
         if isinstance(node, Leaf):
             shape = "ellipse" if node.machine.kind == "condition" else "box"
-            label = f"{_dot_escape(node.name)}\\n{_dot_escape(_formula_text(node))}\\nmask: {_dot_escape(_mask_text(node))}"
+            label = (f"{_dot_escape(node.name)}\\n{_dot_escape(_formula_text(node))}"
+                     f"\\nmask: {_dot_escape(_mask_text(node))}")
             out.append(f'  {nid} [shape={shape}, label="{label}"];')
             return nid
         sym = ("→" if isinstance(node, Sequence) else "?") + ("*" if node.memory else "")
-        out.append(f'  {nid} [shape=square, style=filled, fillcolor="#dddddd", label="{sym}\\n{_dot_escape(node.name)}"];')
+        out.append(f'  {nid} [shape=square, style=filled, fillcolor="#dddddd", '
+                   f'label="{sym}\\n{_dot_escape(node.name)}"];')
         for c in node.children:
             cid = rec(c)
             out.append(f"  {nid} -> {cid};")
