@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 import json
 import sys
 import time
@@ -154,6 +155,22 @@ def main(argv: list[str] | None = None) -> Path:
     found = checkpoint.latest(run_dir) if cfg["resume"] is not None else None
     if cfg["resume"] is not None and found is None:
         raise SystemExit(f"error: resume={run_dir}: no checkpoint to resume from")
+    nu, spu = pcfg.num_updates, pcfg.steps_per_update
+    chunk = chunk_size(nu, cfg["checkpoints"])
+    eval_keys = jax.numpy.stack([jax.random.key(cfg["seed"] + 100_000 + s) for _ in study.ablations
+                                 for s in range(seeds)])
+    eval_fn = study.eval_fn(cfg["eval_episodes"], bool(cfg["eval_greedy"]))
+    # Compile the first training chunk and the final evaluation in background threads while the
+    # runs initialise (or restore): XLA releases the GIL while it compiles, so on a GPU host the
+    # three compiles overlap. One device only (the mesh path keeps its placement logic in order).
+    ahead: dict = {}
+    if study.mesh is None:
+        pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="compile")
+        first_n = min(chunk, nu - (found[0] if found else 0))
+        if first_n > 0:
+            ahead[first_n] = pool.submit(lambda: study.run_fn(first_n).lower(abstract, study.params).compile())
+        ahead["eval"] = pool.submit(lambda: eval_fn.lower(abstract.params, eval_keys, study.params).compile())
+        pool.shutdown(wait=False)
     if found:
         done, step_dir = found
         rs, metrics = checkpoint.restore(step_dir, abstract)
@@ -162,16 +179,14 @@ def main(argv: list[str] | None = None) -> Path:
     else:
         rs = study.place(init(keys, study.params))
 
-    nu, spu = pcfg.num_updates, pcfg.steps_per_update
-    chunk = chunk_size(nu, cfg["checkpoints"])
     compiled: dict[int, object] = {}
-    compile_s, train_s, steps_trained = 0.0, 0.0, 0
+    compile_s, train_s, steps_trained = 0.0, 0.0, 0  # compile_s: time spent waiting for compiles
     bar = _progress(nu * spu, done * spu, cfg["progress"])
     while done < nu:
         n = min(chunk, nu - done)
         if n not in compiled:
             t0 = time.perf_counter()
-            compiled[n] = study.run_fn(n).lower(rs, study.params).compile()
+            compiled[n] = ahead.pop(n).result() if n in ahead else study.run_fn(n).lower(rs, study.params).compile()
             compile_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         rs, m = compiled[n](rs, study.params)
@@ -194,10 +209,7 @@ def main(argv: list[str] | None = None) -> Path:
 
     # final evaluation with the training wrapper (masks as trained; see experiments.evaluate)
     t0 = time.perf_counter()
-    eval_keys = jax.numpy.stack([jax.random.key(cfg["seed"] + 100_000 + s) for _ in study.ablations
-                                 for s in range(seeds)])
-    ev = shd.gather(study.eval_fn(cfg["eval_episodes"], bool(cfg["eval_greedy"]))(
-        rs.params, eval_keys, study.params))
+    ev = shd.gather((ahead.pop("eval").result() if "eval" in ahead else eval_fn)(rs.params, eval_keys, study.params))
     eval_s = time.perf_counter() - t0
     if not primary:
         return run_dir

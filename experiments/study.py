@@ -169,7 +169,7 @@ def build_study(cfg: dict, seeds: int) -> Study:
     vocab = mission_vocab_of(base)
     if vocab is not None and "mission_vocab" not in cfg["ppo"]:
         pcfg = dataclasses.replace(pcfg, mission_vocab=vocab)
-    check_mission_range(env, pcfg.mission_vocab)
+    check_mission_range(env, pcfg.mission_vocab, base)
     trainer = ppo.make_trainer(pcfg, env, mesh)
     if len(ablations) > 1:
         per_run = [wrapper.params_for(a) for a in ablations for _ in range(seeds)]
@@ -182,12 +182,21 @@ def build_study(cfg: dict, seeds: int) -> Study:
     return Study(cfg, base, env, ablations, seeds, pcfg, trainer, params, axes, spec_path, mesh)
 
 
-def check_mission_range(env, vocab: int):
-    obs, _ = env.reset(jax.random.key(0), env.default_params)
-    if "mission" in obs:
+def check_mission_range(env, vocab: int, base=None):
+    """Mission token ids of `env` (wrapping `base`) must stay below the network's mission_vocab.
+    A MiniGrid codec bounds its ids statically (len(vocab) - 1); any other env is checked on one
+    reset, jitted: an eager reset is hundreds of single-op dispatches (13 s of compiles on the
+    2-core CPU) and eager dispatch has stalled XLA:CPU before."""
+    codec_vocab = mission_vocab_of(env if base is None else base)
+    if codec_vocab is not None:
+        top = codec_vocab - 1
+    else:
+        obs, _ = jax.jit(env.reset)(jax.random.key(0), env.default_params)
+        if "mission" not in obs:
+            return
         top = int(np.max(np.asarray(obs["mission"])))
-        if top >= vocab:
-            raise ValueError(f"mission token id {top} >= mission_vocab {vocab}; set ppo.mission_vocab")
+    if top >= vocab:
+        raise ValueError(f"mission token id {top} >= mission_vocab {vocab}; set ppo.mission_vocab")
 
 
 def default_seeds(cfg: dict) -> int:
