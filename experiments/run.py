@@ -151,10 +151,10 @@ def main(argv: list[str] | None = None) -> Path:
     keys = study.keys()
     init = study.init_fn()
     abstract = study.abstract_state()
-    done, metrics = 0, None
     found = checkpoint.latest(run_dir) if cfg["resume"] is not None else None
     if cfg["resume"] is not None and found is None:
         raise SystemExit(f"error: resume={run_dir}: no checkpoint to resume from")
+    done, metrics = (found[0] if found else 0), None
     nu, spu = pcfg.num_updates, pcfg.steps_per_update
     chunk = chunk_size(nu, cfg["checkpoints"])
     eval_keys = jax.numpy.stack([jax.random.key(cfg["seed"] + 100_000 + s) for _ in study.ablations
@@ -166,13 +166,13 @@ def main(argv: list[str] | None = None) -> Path:
     ahead: dict = {}
     if study.mesh is None:
         pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="compile")
-        first_n = min(chunk, nu - (found[0] if found else 0))
+        first_n = min(chunk, nu - done)
         if first_n > 0:
             ahead[first_n] = pool.submit(lambda: study.run_fn(first_n).lower(abstract, study.params).compile())
         ahead["eval"] = pool.submit(lambda: eval_fn.lower(abstract.params, eval_keys, study.params).compile())
         pool.shutdown(wait=False)
     if found:
-        done, step_dir = found
+        step_dir = found[1]
         rs, metrics = checkpoint.restore(step_dir, abstract)
         rs = study.place(rs)
         print(f"resumed from {step_dir} ({done} updates done)", file=sys.stderr)

@@ -362,7 +362,9 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         env_params = env.default_params if env_params is None else env_params
         key, k_reset = jax.random.split(key)
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_reset, num_episodes), env_params)
-        env_step = first_episode_step(env)
+        # only each env's first episode counts: skip AutoReset's reset (under vmap a fresh layout
+        # for every env on every step)
+        env_step = env.step_without_reset if isinstance(env, AutoReset) else env.step
 
         def step(carry, _):
             obs, state, key, ended, success, length = carry
@@ -381,17 +383,6 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         return dict(success_rate=success.mean(), unfinished=jnp.sum(~ended), mean_length=length.mean())
 
     return Trainer(config, network, init, run, policy, evaluate)
-
-
-def first_episode_step(env):
-    """The per-env step `evaluate` uses. Only each env's first episode counts there, so an
-    AutoReset wrapper's reset (under vmap a fresh layout for every env on every step) is dropped:
-    the inner env steps with the key AutoReset.step would hand it, so every first episode is the
-    same, step for step, as through AutoReset."""
-    if isinstance(env, AutoReset):
-        inner = env.env
-        return lambda key, state, action, params: inner.step(jax.random.split(key)[0], state, action, params)
-    return env.step
 
 
 def make_train(config: PPOConfig, env, env_params=None, mesh=None) -> Callable:

@@ -248,6 +248,11 @@ class AutoReset:
         info = {**info, "final_obs": obs}
         return pick(obs_reset, obs), pick(state_reset, state), reward, terminated, truncated, info
 
+    def step_without_reset(self, key, state, action, params):
+        """The inner env's step with the key ``step`` hands it, and no reset: where only each
+        env's first episode matters (evaluation), it equals ``step`` until that episode ends."""
+        return self.env.step(jax.random.split(key)[0], state, action, params)
+
     def chunk_size(self, num_envs: int) -> int:
         """Envs reset per loop pass of ``batch_step`` for a group of num_envs (static)."""
         if self.reset_chunk is None:

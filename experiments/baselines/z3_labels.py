@@ -17,17 +17,12 @@ from mrbt_jax.logic import ir
 from verify.z3_backend import encode, formula_width
 
 
-def _plain(v):
-    """numpy values -> nested Python lists of int / bool / float (what the encoder lifts)."""
-    return np.asarray(v).tolist()
-
-
 class _Concrete:
     def __init__(self, preds, task):
         self.preds, self.task_vals = preds, task
 
-    def pred(self, name):
-        return _plain(self.preds[name])
+    def pred(self, name):  # nested Python lists of int / bool / float: what the encoder lifts
+        return np.asarray(self.preds[name]).tolist()
 
     def task(self, name):
         return int(self.task_vals[name])
@@ -37,7 +32,6 @@ class Z3Labels:
     def __init__(self, space):
         self.space = space
         self.widths: dict[int, int] = {}  # per formula: the encoding width (static, as in verification)
-        self.solver_calls = 0
 
     def __call__(self, f: ir.Formula | ir.Expr, preds, task) -> bool:
         e = f.expr if isinstance(f, ir.Formula) else f
@@ -47,7 +41,6 @@ class Z3Labels:
         s = z3.Solver()
         s.add(encode(e, _Concrete(preds, task), self.space, width=w))
         verdict = s.check()
-        self.solver_calls += 1
         if verdict == z3.unknown:
             raise RuntimeError(f"Z3 returned unknown on a ground formula: {s.reason_unknown()}")
         return verdict == z3.sat

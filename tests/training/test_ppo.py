@@ -172,8 +172,8 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
 
 
 def test_evaluate_skips_autoreset_but_replays_the_same_first_episodes():
-    """evaluate() steps the env inside AutoReset directly (no per-step reset); each first
-    episode must be step for step the one AutoReset.step produces from the same keys."""
+    """evaluate() steps AutoReset.step_without_reset (no per-step reset); each first episode
+    must be step for step the one AutoReset.step produces from the same keys."""
     from envs.minigrid.lockedroom import LockedRoom
     from mrbt_jax.spec import load_spec, shipped_spec_path
 
@@ -182,8 +182,7 @@ def test_evaluate_skips_autoreset_but_replays_the_same_first_episodes():
     n, steps = 16, 40
     key = jax.random.key(7)
     actions = jax.random.randint(jax.random.key(8), (steps, n), 0, env.num_actions)
-    fast_step = ppo.first_episode_step(env)
-    assert fast_step is not env.step
+    fast_step = env.step_without_reset  # what evaluate() steps
 
     @jax.jit
     def both(key):
