@@ -210,3 +210,25 @@ def test_evaluate_skips_autoreset_but_replays_the_same_first_episodes():
         np.testing.assert_array_equal(ref[going_on], fast[going_on])
     assert d_ref.any() and not live.all()  # episodes ended (and AutoReset reset them)
     assert live.sum() >= n * 15 and len(np.unique(p_ref[live], axis=0)) > n  # every first episode ran and moved
+
+
+class _KeyedEnv:
+    """A stub whose reward is a draw from the step key (the LockedRoom steps above never read it)."""
+
+    num_actions, default_params = 2, None
+
+    def reset(self, key, params):
+        return {}, jnp.int32(0)
+
+    def step(self, key, state, action, params):
+        reward = jax.random.uniform(key)
+        return {}, state + 1, reward, state >= 2, jnp.bool_(False), {"success": jnp.bool_(False)}
+
+
+def test_step_without_reset_hands_the_inner_env_the_same_key():
+    env = AutoReset(_KeyedEnv())
+    rewards = jax.jit(lambda k: (env.step(k, jnp.int32(0), 0, None)[2],  # jitted: no eager dispatch
+                                 env.step_without_reset(k, jnp.int32(0), 0, None)[2]))
+    for i in range(3):
+        ref, fast = rewards(jax.random.key(i))
+        assert float(ref) == float(fast)
