@@ -136,8 +136,11 @@ def kernel_table(trace_path: Path, steps: int, top: int = 40) -> dict:
         device_pids = set(pname)
     total = defaultdict(float)
     count = defaultdict(int)
+    host_only = not any("/device:" in pname[p] or "GPU" in pname[p].upper() for p in device_pids)
     for e in events:
         if e.get("ph") == "X" and e.get("pid") in device_pids:
+            if host_only and (e["name"].startswith("$") or e["name"].startswith("ThunkExecutor")):
+                continue  # Python frames and the executor's wrappers around the thunks
             total[e["name"]] += float(e.get("dur", 0.0))
             count[e["name"]] += 1
     busy = sum(total.values())
