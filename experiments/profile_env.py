@@ -7,7 +7,9 @@ Each part is a jitted `lax.scan` of `--steps` steps over 2^log2 envs (random act
 `--repeats` timed calls after a compile call), reported as ns per env-step and steps/s:
 
 - `apply`: the action rules and the stochastic drop only (`core.apply_action`, `stochastic_drop`);
+  `apply_nodrop`: the action rules alone (what a deterministic env would pay without the drop);
 - `observe`: the egocentric view only (the agent turns each step so the view changes);
+  `observe_bits`: the same view with `visibility_bitwise` (shifts instead of the row table);
 - `success`: `fast_success` only; `predicates`: the labeling function only;
 - `reset`: a fresh `env.reset` for every env on every step (the auto-reset's worst case);
 - `raw`: `vmap(env.step)` without reset; `autoreset`: `AutoReset.batch_step` (the bench's `ours`);
@@ -35,10 +37,41 @@ import jax.numpy as jnp
 
 import envs
 from envs.minigrid.core import apply_action, stochastic_drop
-from envs.minigrid.observation import observe
+from envs.minigrid.constants import VIEW_SIZE
+from envs.minigrid.observation import observe, see_through, view_cells
 from experiments.bench_env import device_description, spread_step_counts
 
-PARTS = ("apply", "observe", "success", "predicates", "reset", "raw", "autoreset", "mrbt")
+PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "success", "predicates", "reset", "raw", "autoreset",
+         "mrbt")
+
+
+def visibility_bitwise(see_through):
+    """`observation.visibility` with each row's sideways closure computed by shifts (six
+    spread steps) instead of a table lookup: elementwise integer work that a GPU fuses, where the
+    table is a gather. Same result (tests/bench/test_profile_env.py)."""
+    v, half = VIEW_SIZE, VIEW_SIZE // 2
+    bits = (1 << jnp.arange(v, dtype=jnp.int32))
+    t_rows = jnp.sum(see_through.astype(jnp.int32) * bits[:, None], axis=0)
+    full = (1 << v) - 1
+    seeds = jnp.int32(1 << half)
+    rows = [None] * v
+    for vy in range(v - 1, -1, -1):
+        m = seeds
+        for _ in range(v - 1):
+            s = m & t_rows[vy]
+            m = (m | (s << 1) | (s >> 1)) & full
+        rows[vy] = m
+        s = m & t_rows[vy]
+        seeds = (s | (s << 1) | (s >> 1)) & full
+    return (jnp.stack(rows)[None, :] & bits[:, None]) != 0
+
+
+def observe_bitwise(state):
+    cells = view_cells(state.grid, state.agent_pos, state.agent_dir)
+    vis = visibility_bitwise(see_through(cells))
+    image = jnp.where(vis[..., None], cells, jnp.uint8(0))
+    image = image.at[VIEW_SIZE // 2, VIEW_SIZE - 1].set(state.carrying[:3])
+    return {"image": image, "direction": jnp.asarray(state.agent_dir, jnp.int32), "mission": state.mission}
 
 
 def _leaf_sum(tree):
@@ -78,9 +111,15 @@ def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
                 return new.replace(step_count=s.step_count + 1), out.reached_goal | dropped
             states, flag = jax.vmap(one)(states, actions, keys)
             acc = jnp.sum(flag).astype(jnp.float32)
-        elif part == "observe":
+        elif part == "apply_nodrop":
+            def one(s, a):
+                out = apply_action(s, a, base.boxes_pickable)
+                return out.state.replace(step_count=s.step_count + 1), out.reached_goal
+            states, flag = jax.vmap(one)(states, actions)
+            acc = jnp.sum(flag).astype(jnp.float32)
+        elif part in ("observe", "observe_bits"):
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4)
-            obs = jax.vmap(observe)(states)
+            obs = jax.vmap(observe if part == "observe" else observe_bitwise)(states)
         elif part == "success":
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4,
                                     agent_pos=states.agent_pos.at[:, 0].set(1 + (states.agent_pos[:, 0] % 3)))

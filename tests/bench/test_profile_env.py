@@ -46,10 +46,23 @@ def test_kernel_table_on_a_host_only_trace_skips_python_frames(tmp_path):
 
 def test_profile_parts_run_and_report(tmp_path):
     profile_env.main(["--env", "doorkey", "--log2", "2", "--steps", "2", "--repeats", "1",
-                      "--parts", "apply,observe,raw,mrbt", "--out", str(tmp_path)])
+                      "--parts", "apply,apply_nodrop,observe,observe_bits,raw,mrbt", "--out", str(tmp_path)])
     res = json.loads((tmp_path / "profile_env.json").read_text())
-    assert [r["part"] for r in res["parts"]] == ["apply", "observe", "raw", "mrbt"]
+    assert [r["part"] for r in res["parts"]] == ["apply", "apply_nodrop", "observe", "observe_bits", "raw", "mrbt"]
     for r in res["parts"]:
         assert r["num_envs"] == 4 and r["steps"] == 2 and r["seconds"] > 0
         assert abs(r["steps_per_s"] * r["seconds"] - 8) < 1e-6
     assert "| mrbt |" in (tmp_path / "profile_env.md").read_text()
+
+
+def test_visibility_bitwise_equals_the_table_version():
+    import jax
+    import numpy as np
+
+    from envs.minigrid.observation import visibility
+
+    rng = np.random.default_rng(0)
+    masks = jax.numpy.asarray(rng.random((4096, 7, 7)) < 0.7)
+    a = jax.jit(jax.vmap(visibility))(masks)
+    b = jax.jit(jax.vmap(profile_env.visibility_bitwise))(masks)
+    assert bool((a == b).all())
