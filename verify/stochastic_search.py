@@ -1,0 +1,223 @@
+"""Explicit-state search for MRBT mask traps under the stochastic MiniGrid dynamics.
+
+The Z3 model (verify/minigrid_model.py) has deterministic dynamics: with the key-drop rule of
+REFERENCE.md switched on, a mask that is safe there can still trap the agent. This module
+enumerates every state reachable from one reset state when the agent takes only mask-allowed
+actions and every step may or may not drop the carried object (the drop's draw is 0.0 or 0.99,
+so both outcomes are explored), then asks of each reachable state whether some allowed path still
+reaches success. A state from which none does is a *trap*: a policy that obeys the mask can never
+finish from it, it can only time out.
+
+    python -m verify.stochastic_search env=doorkey [spec=experiments/specs/doorkey.yaml]
+        [seeds=0,1] [ablation=mrbt] [max_states=400000] [out=results/verify/doorkey-stochastic-search.json]
+
+The JAX env and the compiled tree are the step function (`step_with_draw` with the draw given
+explicitly, `MRBTWrapper` for the mask), so this checks the very code training runs. States are
+compared on grid, agent position and direction, carried object and the tree's state; the step
+counter is left out (the horizon is set beyond reach, so truncation never ends a search path).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+#: the drop's uniform draw: below any drop probability (drop when eligible) and above (no drop)
+DRAWS = (0.0, 0.99)
+
+
+class _ExplicitDraw:
+    """An env whose `step(key, ...)` takes the drop's U[0,1) draw in place of the PRNG key."""
+
+    def __init__(self, env):
+        self._env = env
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+    def step(self, draw, state, action, params=None):
+        return self._env.step_with_draw(state, action, params, draw)
+
+
+@dataclasses.dataclass
+class SearchResult:
+    seed: int
+    reachable: int
+    can_succeed: int
+    traps: list[dict]  # descriptions of trapped states (at most `keep` of them)
+    num_traps: int
+    complete: bool  # False when max_states stopped the search
+    seconds: float
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+def _describe(env_state, tree_state, mask, action_names) -> dict:
+    grid = np.asarray(env_state.grid)
+    objects = [{"type": int(grid[y, x, 0]), "color": int(grid[y, x, 1]), "state": int(grid[y, x, 2]), "pos": [int(x), int(y)]}
+               for y, x in zip(*np.nonzero(np.isin(grid[..., 0], (4, 5, 7)))) ]  # doors, keys, boxes
+    return {"agent_pos": np.asarray(env_state.agent_pos).tolist(), "agent_dir": int(env_state.agent_dir),
+            "carrying_type": int(np.asarray(env_state.carrying)[0]), "objects": objects,
+            "tree_state": np.asarray(tree_state).tolist(),
+            "allowed": [a for a, m in zip(action_names, np.asarray(mask)) if m]}
+
+
+def search(env, spec, seed: int = 0, ablation: str = "mrbt", max_states: int = 400_000, keep: int = 20,
+           batch: int = 2048) -> SearchResult:
+    """Reachable states and traps of `env` (a stochastic MiniGrid env) under `spec`'s masks,
+    from the reset state of `jax.random.key(seed)`."""
+    from envs.minigrid.core import MiniGridParams
+    from mrbt_jax.wrappers import MRBTWrapper
+
+    if not hasattr(env, "step_with_draw"):
+        raise TypeError(f"{env!r} has no step_with_draw: the search needs a MiniGrid env")
+    if not getattr(env, "stochastic", False):
+        raise ValueError(f"{env!r} is deterministic; build it with stochastic=True")
+    wrapper = MRBTWrapper(_ExplicitDraw(env), spec, ablation)
+    base = env.default_params
+    params = MiniGridParams(max_steps=jnp.int32(2**30), drop_prob=base.drop_prob)
+    num_actions = env.num_actions
+    draws = jnp.asarray(DRAWS, jnp.float32)
+
+    @jax.jit
+    def expand(states):
+        def one(s):
+            def by_action(a):
+                def by_draw(d):
+                    obs, ns, _, term, _, info = wrapper.step(d, s, a, params)
+                    return ns, term, info["success"], obs["action_mask"]
+                return jax.vmap(by_draw)(draws)
+            return jax.vmap(by_action)(jnp.arange(num_actions))
+        return jax.vmap(one)(states)
+
+    def rows(states, n):
+        """One bytes key per state: grid, agent, carried object, tree state."""
+        es = states.env_state
+        parts = [es.grid, es.agent_pos, es.agent_dir, es.carrying, states.reactive, states.memory]
+        flat = [np.ascontiguousarray(np.asarray(p).reshape(n, -1)).view(np.uint8).reshape(n, -1) for p in parts]
+        mat = np.concatenate(flat, axis=1)
+        return [mat[i].tobytes() for i in range(n)]
+
+    t0 = time.perf_counter()
+    obs0, s0 = jax.jit(wrapper.reset)(jax.random.key(seed), params)
+    s0 = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], s0)
+    ids = {rows(s0, 1)[0]: 0}
+    store = [s0]            # chunks of states (numpy pytrees), in id order
+    chunk_of = [(0, 0)]     # id -> (chunk, row)
+    masks = [np.asarray(obs0["action_mask"])]
+    succ_edges = defaultdict(set)
+    wins = set()
+    frontier = [0]
+    complete = True
+
+    def gather(idx):
+        picked = [jax.tree_util.tree_map(lambda x, r=r: x[r], store[c]) for c, r in (chunk_of[i] for i in idx)]
+        return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *picked)
+
+    while frontier:
+        new_frontier = []
+        for j in range(0, len(frontier), batch):
+            idx = frontier[j:j + batch]
+            b = len(idx)
+            ns, term, win, nmask = jax.tree_util.tree_map(np.asarray, expand(gather(idx)))
+            allowed = np.stack([masks[i] for i in idx])[:, :, None]  # [b, A, 1]
+            win = win & allowed
+            for bi in np.nonzero(win.any(axis=(1, 2)))[0]:
+                wins.add(idx[bi])
+            live = allowed & ~term  # successors that are still running
+            flat = jax.tree_util.tree_map(lambda x: x.reshape((b * num_actions * len(DRAWS),) + x.shape[3:]), ns)
+            keys = rows(flat, b * num_actions * len(DRAWS))
+            live_flat = live.reshape(-1)
+            mask_flat = nmask.reshape(b * num_actions * len(DRAWS), -1)
+            new_rows = []
+            for r in np.nonzero(live_flat)[0]:
+                k = keys[r]
+                sid = idx[r // (num_actions * len(DRAWS))]
+                nid = ids.get(k)
+                if nid is None:
+                    nid = len(chunk_of)
+                    ids[k] = nid
+                    chunk_of.append((len(store), len(new_rows)))
+                    new_rows.append(r)
+                    masks.append(mask_flat[r])
+                    new_frontier.append(nid)
+                succ_edges[sid].add(nid)
+            if new_rows:
+                store.append(jax.tree_util.tree_map(lambda x, sel=np.asarray(new_rows): x[sel], flat))
+            if len(chunk_of) > max_states:
+                complete = False
+                break
+        if not complete:
+            break
+        frontier = new_frontier
+
+    # backward closure from the states with a winning allowed action
+    preds = defaultdict(list)
+    for u, vs in succ_edges.items():
+        for v in vs:
+            preds[v].append(u)
+    good, stack = set(wins), list(wins)
+    while stack:
+        v = stack.pop()
+        for u in preds[v]:
+            if u not in good:
+                good.add(u)
+                stack.append(u)
+    n = len(chunk_of)
+    # with an incomplete search, unexpanded states cannot be judged: report traps only when complete
+    trapped = [i for i in range(n) if i not in good] if complete else []
+    names = list(env.task_space.actions)
+    traps = []
+    for i in trapped[:keep]:
+        c, r = chunk_of[i]
+        s = jax.tree_util.tree_map(lambda x: x[r], store[c])
+        traps.append(_describe(s.env_state, s.reactive if s.reactive.size else s.memory, masks[i], names))
+    return SearchResult(seed=seed, reachable=n, can_succeed=len(good), traps=traps, num_traps=len(trapped),
+                        complete=complete, seconds=time.perf_counter() - t0)
+
+
+def main(argv=None):
+    import envs
+    from mrbt_jax.spec import load_spec, shipped_spec_path
+
+    argv = sys.argv[1:] if argv is None else argv
+    valid = ("env", "spec", "seeds", "ablation", "max_states", "out")
+    args = {}
+    for a in argv:
+        if "=" not in a:
+            raise SystemExit(f"arguments are key=value, got {a!r}; keys: {', '.join(valid)}")
+        k, v = a.split("=", 1)
+        if k not in valid:
+            raise SystemExit(f"unknown key {k!r}; valid keys: {', '.join(valid)}")
+        args[k] = v
+    name = args.get("env", "doorkey")
+    env = envs.make(name, stochastic=True)
+    spec = load_spec(args.get("spec", shipped_spec_path(env.task_space.name)))
+    seeds = [int(s) for s in args.get("seeds", "0").split(",") if s.strip()]
+    out = Path(args.get("out", f"results/verify/{name}-stochastic-search.json"))
+    report = {"env": name, "spec": str(args.get("spec", shipped_spec_path(env.task_space.name))),
+              "ablation": args.get("ablation", "mrbt"), "draws": DRAWS, "runs": []}
+    for seed in seeds:
+        res = search(env, spec, seed, args.get("ablation", "mrbt"), int(args.get("max_states", 400_000)))
+        report["runs"].append(res.to_dict())
+        print(f"seed {seed}: {res.reachable} reachable states, {res.num_traps} traps"
+              f"{'' if res.complete else ' (search stopped at max_states: incomplete)'} ({res.seconds:.0f} s)", flush=True)
+        for t in res.traps[:3]:
+            print("  trap:", json.dumps(t), flush=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2))
+    print(f"report: {out}")
+    return 0 if all(r["num_traps"] == 0 and r["complete"] for r in report["runs"]) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
