@@ -51,6 +51,8 @@ def load_run_spec(cfg: dict, task_space_name: str):
             raise FileNotFoundError(f"no MRBT spec for task space {task_space_name!r}: looked for "
                                     f"{', '.join(map(str, candidates))}; pass spec=<file>")
         path = found[0]
+    elif not Path(path).exists() and (SPEC_DIR.parent.parent / path).exists():
+        path = SPEC_DIR.parent.parent / path  # a config's repo-relative path, run from elsewhere
     spec = load_spec(str(path))
     if spec.task_space != task_space_name:
         data = spec.to_dict()

@@ -11,8 +11,8 @@ provenance:
     navigate mask also allows pickup, so a key dropped into the only passage (the cell beyond an
     open doorway) can be picked up again; with the paper's go-to mask {left, right, forward} that
     state is a trap (`python -m verify.stochastic_search env=doorkey`). Under the deterministic dynamics
-    the key is never dropped (drop is masked everywhere), so pickup there is a no-op. The original
-    notes follow.
+    the key is never dropped (drop is masked everywhere), so pickup there is a no-op; `python -m verify.run
+    spec=experiments/specs/doorkey_drop_safe.yaml` passes every check (6.5 s here). The original notes follow.
     Verified with `python -m verify.run spec=experiments/specs/doorkey.yaml` (Z3, DoorKey-16x16,
     H=25, N=10). psi_1 counts an unlocked door as "key acquired" so that it persists after the
     key is used and dropped; "door_state != LOCKED" (rather than "== OPEN") because an unlocked

@@ -11,8 +11,8 @@ provenance:
     navigate mask also allows pickup, so a key dropped into the only passage (the cell beyond an
     open doorway) can be picked up again; with the paper's go-to mask {left, right, forward} that
     state is a trap (`python -m verify.stochastic_search env=lockedroom`). Under the deterministic dynamics
-    the key is never dropped (drop is masked everywhere), so pickup there is a no-op. The original
-    notes follow.
+    the key is never dropped (drop is masked everywhere), so pickup there is a no-op; `python -m verify.run
+    spec=experiments/specs/lockedroom_drop_safe.yaml` passes every check (20.0 s here). The original notes follow.
     Verified with `python -m verify.run spec=experiments/specs/lockedroom.yaml` (Z3, LockedRoom
     19x19, H=25, N=10). psi_1 includes the occlusion case (the door cell reads -1 while the agent
     stands in the doorway), without which non-regressive maximal reward fails (paper, Example 1).
