@@ -30,6 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from envs.minigrid.constants import BOX, DOOR, KEY
+
 #: the drop's uniform draw: below any drop probability (drop when eligible) and above (no drop)
 DRAWS = (0.0, 0.99)
 
@@ -64,7 +66,7 @@ class SearchResult:
 def _describe(env_state, tree_state, mask, action_names) -> dict:
     grid = np.asarray(env_state.grid)
     objects = [{"type": int(grid[y, x, 0]), "color": int(grid[y, x, 1]), "state": int(grid[y, x, 2]), "pos": [int(x), int(y)]}
-               for y, x in zip(*np.nonzero(np.isin(grid[..., 0], (4, 5, 7)))) ]  # doors, keys, boxes
+               for y, x in zip(*np.nonzero(np.isin(grid[..., 0], (DOOR, KEY, BOX))))]
     return {"agent_pos": np.asarray(env_state.agent_pos).tolist(), "agent_dir": int(env_state.agent_dir),
             "carrying_type": int(np.asarray(env_state.carrying)[0]), "objects": objects,
             "tree_state": np.asarray(tree_state).tolist(),
@@ -84,6 +86,9 @@ def search(env, spec, seed: int = 0, ablation: str = "mrbt", max_states: int = 4
         raise ValueError(f"{env!r} is deterministic; build it with stochastic=True")
     wrapper = MRBTWrapper(_ExplicitDraw(env), spec, ablation)
     base = env.default_params
+    if not 0.0 < float(base.drop_prob) < max(DRAWS):
+        raise ValueError(f"drop probability {float(base.drop_prob)} must lie in (0, {max(DRAWS)}) for the two draws "
+                         f"{DRAWS} to mean 'drop' and 'no drop'")
     params = MiniGridParams(max_steps=jnp.int32(2**30), drop_prob=base.drop_prob)
     num_actions = env.num_actions
     draws = jnp.asarray(DRAWS, jnp.float32)
