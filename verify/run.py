@@ -1,6 +1,7 @@
 """CLI: verify an MRBT spec file with Z3 and write a JSON report.
 
     python -m verify.run config=lockedroom            # experiments/specs/lockedroom.yaml
+    python -m verify.run config=doorkey_stochastic    # the spec that experiment config trains with
     python -m verify.run spec=path/to/spec.yaml [horizon=25 n_distinct=10 timeout_s=60
                          inconclusive=accept|reject distinct=initial|trajectory induction=true
                          symmetry=auto|off seed=0 only=completion_correctness:0,maximal_reward
@@ -58,6 +59,30 @@ def config_from(args: dict) -> VerifyConfig:
         raise SystemExit(str(e)) from None
 
 
+def spec_for_config(name: str) -> tuple[Path, str | None]:
+    """config=<name>: the shipped spec of that task space, or else the spec an experiment config
+    of that name trains with (its `spec:` key or its env's shipped spec), with a note when that
+    config's dynamics are stochastic (the Z3 model is deterministic)."""
+    shipped = SPECS_DIR / f"{name}.yaml"
+    if shipped.exists():
+        return shipped, None
+    configs = SPECS_DIR.parent / "configs"
+    if not (configs / f"{name}.yaml").exists():
+        known = sorted({p.stem for p in SPECS_DIR.glob("*.yaml")} | {p.stem for p in configs.glob("*.yaml")})
+        raise SystemExit(f"no spec or experiment config named {name!r}; known: {', '.join(known)}")
+    from experiments.config import resolve_config
+
+    cfg = resolve_config([f"config={name}"])
+    path = Path(cfg["spec"]) if cfg["spec"] else SPECS_DIR / f"{cfg['env']}.yaml"
+    if not path.is_absolute() and not path.exists():
+        path = SPECS_DIR.parent.parent / path
+    note = None
+    if cfg.get("stochastic"):
+        note = (f"note: config {name} has stochastic dynamics; Z3 checks the deterministic ones. For the key "
+                f"drops run: python -m verify.stochastic_search env={cfg['env']} spec={path}")
+    return path, note
+
+
 def parse_only(text: str | None):
     if not text:
         return None
@@ -76,7 +101,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if ("spec" in args) == ("config" in args):
         raise SystemExit("give exactly one of config=<task space> or spec=<file>")
-    path = Path(args["spec"]) if "spec" in args else SPECS_DIR / f"{args['config']}.yaml"
+    if "spec" in args:
+        path = Path(args["spec"])
+    else:
+        path, note = spec_for_config(args["config"])
+        if note:
+            print(note, flush=True)
     if not path.exists():
         raise SystemExit(f"spec file not found: {path}")
     config = config_from(args)

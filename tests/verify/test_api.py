@@ -60,6 +60,22 @@ def test_cli_prints_table_and_writes_report(tmp_path, capsys):
     assert [r.spec for r in rep.results] == ["completion_correctness", "maximal_reward"]
 
 
+def test_cli_config_of_an_experiment_verifies_the_spec_it_trains_with(tmp_path, capsys):
+    path, note = cli.spec_for_config("doorkey_stochastic")
+    assert path.name == "doorkey_drop_safe.yaml" and path.exists()
+    assert "stochastic" in note and "verify.stochastic_search env=doorkey" in note
+    assert cli.spec_for_config("doorkey") == (cli.SPECS_DIR / "doorkey.yaml", None)
+    out = tmp_path / "r.json"
+    rc = cli.main(["config=doorkey_stochastic", f"out={out}", "only=completion_correctness:0", "timeout_s=30"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "doorkey_drop_safe.yaml" in text and "Z3 checks the deterministic" in text
+
+
+def test_cli_names_known_specs_and_configs_for_an_unknown_name():
+    with pytest.raises(SystemExit, match="known: .*doorkey_stochastic"):
+        cli.main(["config=nosuch"])
+
+
 def test_cli_rejects_unknown_keys():
     with pytest.raises(SystemExit, match="unknown key"):
         cli.main(["config=doorkey", "horizn=3"])
