@@ -36,9 +36,9 @@ import jax
 import jax.numpy as jnp
 
 import envs
-from envs.minigrid.core import apply_action, stochastic_drop
 from envs.minigrid.constants import VIEW_SIZE
-from envs.minigrid.observation import observe, see_through, view_cells
+from envs.minigrid.core import apply_action, stochastic_drop
+from envs.minigrid.observation import observe, visibility
 from experiments.bench_env import device_description, spread_step_counts
 
 PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "success", "predicates", "reset", "raw", "autoreset",
@@ -64,14 +64,6 @@ def visibility_bitwise(see_through):
         s = m & t_rows[vy]
         seeds = (s | (s << 1) | (s >> 1)) & full
     return (jnp.stack(rows)[None, :] & bits[:, None]) != 0
-
-
-def observe_bitwise(state):
-    cells = view_cells(state.grid, state.agent_pos, state.agent_dir)
-    vis = visibility_bitwise(see_through(cells))
-    image = jnp.where(vis[..., None], cells, jnp.uint8(0))
-    image = image.at[VIEW_SIZE // 2, VIEW_SIZE - 1].set(state.carrying[:3])
-    return {"image": image, "direction": jnp.asarray(state.agent_dir, jnp.int32), "mission": state.mission}
 
 
 def _leaf_sum(tree):
@@ -119,7 +111,8 @@ def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
             acc = jnp.sum(flag).astype(jnp.float32)
         elif part in ("observe", "observe_bits"):
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4)
-            obs = jax.vmap(observe if part == "observe" else observe_bitwise)(states)
+            vis = visibility if part == "observe" else visibility_bitwise
+            obs = jax.vmap(lambda st: observe(st, vis))(states)
         elif part == "success":
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4,
                                     agent_pos=states.agent_pos.at[:, 0].set(1 + (states.agent_pos[:, 0] % 3)))

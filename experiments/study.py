@@ -37,22 +37,28 @@ def make_base_env(cfg: dict):
     return make(cfg["env"], stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
 
 
+def run_spec_path(cfg: dict, task_space_name: str) -> Path:
+    """The spec file a config trains with: its `spec` (a repo-relative path also resolves from any
+    directory), else experiments/specs/<task space>.yaml, else the family's (doorkey for doorkey-6x6)."""
+    path = cfg["spec"]
+    if path is not None:
+        root = SPEC_DIR.parent.parent
+        return Path(path) if Path(path).exists() or not (root / path).exists() else root / path
+    family = task_space_name.split("-")[0]
+    candidates = [SPEC_DIR / f"{task_space_name}.yaml", SPEC_DIR / f"{family}.yaml"]
+    found = [p for p in candidates if p.exists()]
+    if not found:
+        raise FileNotFoundError(f"no MRBT spec for task space {task_space_name!r}: looked for "
+                                f"{', '.join(map(str, candidates))}; pass spec=<file>")
+    return found[0]
+
+
 def load_run_spec(cfg: dict, task_space_name: str):
-    """The configured spec, or experiments/specs/<task space>.yaml. A spec written for a family
-    name (doorkey) is re-targeted at a resized variant (doorkey-6x6) and validated again."""
+    """The spec of `run_spec_path`, loaded. A spec written for a family name (doorkey) is
+    re-targeted at a resized variant (doorkey-6x6) and validated again."""
     from mrbt_jax.spec import load_spec, spec_from_dict
 
-    path = cfg["spec"]
-    if path is None:
-        family = task_space_name.split("-")[0]
-        candidates = [SPEC_DIR / f"{task_space_name}.yaml", SPEC_DIR / f"{family}.yaml"]
-        found = [p for p in candidates if p.exists()]
-        if not found:
-            raise FileNotFoundError(f"no MRBT spec for task space {task_space_name!r}: looked for "
-                                    f"{', '.join(map(str, candidates))}; pass spec=<file>")
-        path = found[0]
-    elif not Path(path).exists() and (SPEC_DIR.parent.parent / path).exists():
-        path = SPEC_DIR.parent.parent / path  # a config's repo-relative path, run from elsewhere
+    path = run_spec_path(cfg, task_space_name)
     spec = load_spec(str(path))
     if spec.task_space != task_space_name:
         data = spec.to_dict()

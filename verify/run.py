@@ -66,16 +66,15 @@ def spec_for_config(name: str) -> tuple[Path, str | None]:
     shipped = SPECS_DIR / f"{name}.yaml"
     if shipped.exists():
         return shipped, None
-    configs = SPECS_DIR.parent / "configs"
-    if not (configs / f"{name}.yaml").exists():
-        known = sorted({p.stem for p in SPECS_DIR.glob("*.yaml")} | {p.stem for p in configs.glob("*.yaml")})
+    from experiments.config import CONFIG_DIR, resolve_config
+    from experiments.study import run_spec_path
+
+    if not (CONFIG_DIR / f"{name}.yaml").exists():
+        known = sorted({p.stem for p in SPECS_DIR.glob("*.yaml")} | {p.stem for p in CONFIG_DIR.glob("*.yaml")})
         raise SystemExit(f"no spec or experiment config named {name!r}; known: {', '.join(known)}")
-    from experiments.config import resolve_config
 
     cfg = resolve_config([f"config={name}"])
-    path = Path(cfg["spec"]) if cfg["spec"] else SPECS_DIR / f"{cfg['env']}.yaml"
-    if not path.is_absolute() and not path.exists():
-        path = SPECS_DIR.parent.parent / path
+    path = run_spec_path(cfg, cfg["env"])  # the configs' env names are their task spaces' names
     note = None
     if cfg.get("stochastic"):
         note = (f"note: config {name} has stochastic dynamics; Z3 checks the deterministic ones. For the key "

@@ -65,8 +65,8 @@ class SearchResult:
 
 def _describe(env_state, tree_state, mask, action_names) -> dict:
     grid = np.asarray(env_state.grid)
-    objects = [{"type": int(grid[y, x, 0]), "color": int(grid[y, x, 1]), "state": int(grid[y, x, 2]), "pos": [int(x), int(y)]}
-               for y, x in zip(*np.nonzero(np.isin(grid[..., 0], (DOOR, KEY, BOX))))]
+    objects = [{"type": int(grid[y, x, 0]), "color": int(grid[y, x, 1]), "state": int(grid[y, x, 2]),
+                "pos": [int(x), int(y)]} for y, x in zip(*np.nonzero(np.isin(grid[..., 0], (DOOR, KEY, BOX))))]
     return {"agent_pos": np.asarray(env_state.agent_pos).tolist(), "agent_dir": int(env_state.agent_dir),
             "carrying_type": int(np.asarray(env_state.carrying)[0]), "objects": objects,
             "tree_state": np.asarray(tree_state).tolist(),
@@ -214,8 +214,9 @@ def main(argv=None):
     for seed in seeds:
         res = search(env, spec, seed, args.get("ablation", "mrbt"), int(args.get("max_states", 400_000)))
         report["runs"].append(res.to_dict())
-        print(f"seed {seed}: {res.reachable} reachable states, {res.num_traps} traps"
-              f"{'' if res.complete else ' (search stopped at max_states: incomplete)'} ({res.seconds:.0f} s)", flush=True)
+        partial = "" if res.complete else " (search stopped at max_states: incomplete)"
+        print(f"seed {seed}: {res.reachable} reachable states, {res.num_traps} traps{partial} ({res.seconds:.0f} s)",
+              flush=True)
         for t in res.traps[:3]:
             print("  trap:", json.dumps(t), flush=True)
     out.parent.mkdir(parents=True, exist_ok=True)

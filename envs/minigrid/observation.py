@@ -88,16 +88,17 @@ def see_through(cells):
     return ~((t == WALL) | ((t == DOOR) & (cells[..., STATE] != OPEN)))
 
 
-def observation_image(state: MiniGridState):
+def observation_image(state: MiniGridState, visibility_fn=visibility):
+    """`visibility_fn` is swappable for benchmarks of other occlusion implementations."""
     cells = view_cells(state.grid, state.agent_pos, state.agent_dir)
-    vis = visibility(see_through(cells))
+    vis = visibility_fn(see_through(cells))
     image = jnp.where(vis[..., None], cells, jnp.uint8(0))
     return image.at[_HALF, _V - 1].set(state.carrying[:3])
 
 
-def observe(state: MiniGridState) -> dict:
+def observe(state: MiniGridState, visibility_fn=visibility) -> dict:
     return {
-        "image": observation_image(state),
+        "image": observation_image(state, visibility_fn),
         "direction": jnp.asarray(state.agent_dir, jnp.int32),
         "mission": state.mission,
     }
