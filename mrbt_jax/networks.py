@@ -23,7 +23,29 @@ DEFAULT_MISSION_VOCAB = 64
 
 
 def _orthogonal(scale: float):
-    return nn.initializers.orthogonal(scale)
+    """Flax's orthogonal initializer, except that under `vmap` the draws run one after another.
+
+    A vmapped orthogonal init (one network per seed or ablation) lowers to batched LAPACK QRs.
+    On XLA:CPU (jaxlib 0.10.2) each batched QR waits, on an intra-op pool worker, for sub-tasks
+    that need another worker of that same pool; with as many independent QRs as workers (two on
+    a 2-core machine) every worker waits and the program never finishes. Drawing the batch with
+    `lax.map` keeps every QR unbatched: same values (each key's matrix is the unbatched draw), no
+    wait inside the pool. Initialisation runs once per run, so the sequential loop costs nothing
+    that matters."""
+    base = nn.initializers.orthogonal(scale)
+
+    def init(key, shape, dtype=jnp.float32):
+        draw = jax.custom_batching.custom_vmap(lambda k: base(k, shape, dtype))
+
+        @draw.def_vmap
+        def _one_key_at_a_time(axis_size, in_batched, keys):
+            if not in_batched[0]:
+                return draw(keys), False
+            return jax.lax.map(draw, keys), True
+
+        return draw(key)
+
+    return init
 
 
 class _Head(nn.Module):
