@@ -17,12 +17,13 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import custom_batching
 
 #: mission tokens are embedded with a table of this many rows unless the env says otherwise
 DEFAULT_MISSION_VOCAB = 64
 
 
-def _orthogonal(scale: float):
+def orthogonal(scale: float):
     """Flax's orthogonal initializer, except that under `vmap` the draws run one after another.
 
     A vmapped orthogonal init (one network per seed or ablation) lowers to batched LAPACK QRs.
@@ -35,7 +36,7 @@ def _orthogonal(scale: float):
     base = nn.initializers.orthogonal(scale)
 
     def init(key, shape, dtype=jnp.float32):
-        draw = jax.custom_batching.custom_vmap(lambda k: base(k, shape, dtype))
+        draw = custom_batching.custom_vmap(lambda k: base(k, shape, dtype))
 
         @draw.def_vmap
         def _one_key_at_a_time(axis_size, in_batched, keys):
@@ -58,8 +59,8 @@ class _Head(nn.Module):
     @nn.compact
     def __call__(self, x):
         for _ in range(2):
-            x = nn.tanh(nn.Dense(self.hidden, kernel_init=_orthogonal(np.sqrt(2)))(x))
-        return nn.Dense(self.out, kernel_init=_orthogonal(self.out_scale))(x)
+            x = nn.tanh(nn.Dense(self.hidden, kernel_init=orthogonal(np.sqrt(2)))(x))
+        return nn.Dense(self.out, kernel_init=orthogonal(self.out_scale))(x)
 
 
 class _MissionEmbedding(nn.Module):

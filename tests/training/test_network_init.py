@@ -1,4 +1,4 @@
-"""Orthogonal initialisation under vmap (mrbt_jax.networks._orthogonal).
+"""Orthogonal initialisation under vmap (mrbt_jax.networks.orthogonal).
 
 Truth: flax's own orthogonal initializer, called once per key. The second test is the CI hang of
 2026-12-13 in miniature: with jaxlib 0.10.2 on a 2-worker XLA:CPU pool, six vmapped flax
@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.mark.parametrize("shape", [(64, 64), (147, 16), (7, 64)])
 def test_vmapped_draws_equal_flax_per_key(shape):
-    init = networks._orthogonal(np.sqrt(2))
+    init = networks.orthogonal(np.sqrt(2))
     reference = nn.initializers.orthogonal(np.sqrt(2))
     keys = jax.random.split(jax.random.key(0), 6).reshape(2, 3)
     got = jax.jit(jax.vmap(jax.vmap(lambda k: init(k, shape))))(keys)
@@ -42,7 +42,7 @@ def test_vmapped_draws_equal_flax_per_key(shape):
 
 def test_unbatched_draw_equals_flax():
     key = jax.random.key(4)
-    got = jax.jit(lambda k: networks._orthogonal(0.01)(k, (64, 7)))(key)
+    got = jax.jit(lambda k: networks.orthogonal(0.01)(k, (64, 7)))(key)
     want = jax.jit(lambda k: nn.initializers.orthogonal(0.01)(k, (64, 7)))(key)
     np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
 
@@ -52,7 +52,7 @@ _CONCURRENT_DRAWS = textwrap.dedent("""
     os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:2])  # XLA sizes its pool from this
     import jax
     from mrbt_jax import networks
-    init = networks._orthogonal(1.0)
+    init = networks.orthogonal(1.0)
     draw = jax.jit(jax.vmap(lambda k: [init(kk, (64, 64)) for kk in jax.random.split(k, 6)]))
     for i in range(20):
         jax.block_until_ready(draw(jax.random.split(jax.random.key(i), 2)))
