@@ -28,6 +28,19 @@ from mrbt_jax.wrappers import AutoReset, MRBTWrapper
 KEYS = {"run", "episodes", "masks", "greedy", "gif", "gif_run", "seed"}
 
 
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+_VALUE_CHECKS = {  # key: (test of the parsed value, what it must be)
+    "episodes": (lambda v: _is_int(v) and v > 0, "a positive int"),
+    "seed": (_is_int, "an int"),
+    "gif_run": (lambda v: _is_int(v) and v >= 0, "an int >= 0"),
+    "greedy": (lambda v: isinstance(v, bool), "true or false"),
+    "gif": (lambda v: isinstance(v, bool), "true or false"),
+}
+
+
 def _restore(study, run_dir: Path):
     found = checkpoint.latest(run_dir)
     if found is None:
@@ -80,9 +93,18 @@ def main(argv=None):
     masks = str(args.get("masks", "run"))
     if masks not in ("run", "mrbt", "none"):
         raise SystemExit(f"error: masks={masks!r}; valid: run, mrbt, none")
-    episodes, greedy, seed = int(args.get("episodes", 100)), bool(args.get("greedy", False)), int(args.get("seed", 0))
+    for k, (ok, wanted) in _VALUE_CHECKS.items():
+        if k in args and not ok(args[k]):
+            raise SystemExit(f"error: {k} must be {wanted}, got {args[k]!r}")
+    episodes, greedy, seed = args.get("episodes", 100), args.get("greedy", False), args.get("seed", 0)
+    gif_on, gif_run = args.get("gif", True), args.get("gif_run", 0)
+    if not (run_dir / "config.yaml").is_file():
+        raise SystemExit(f"error: run={run_dir}: not a run folder of experiments.run (no config.yaml)")
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))  # replay on one device
+    if gif_on and gif_run >= study.num_runs:
+        raise SystemExit(f"error: gif_run={gif_run}, but the run folder holds {study.num_runs} runs "
+                         f"(0..{study.num_runs - 1})")
     rs, updates = _restore(study, run_dir)
     env, trainer, env_params, axes = deployment_env(study, masks)
     ev = jax.jit(jax.vmap(lambda p, k, ep: trainer.evaluate(p, k, ep, episodes, study.eval_max_steps, greedy),
@@ -96,8 +118,8 @@ def main(argv=None):
                     for a in study.ablations}
     result = {"run": str(run_dir), "updates": updates, "masks": masks, "episodes": episodes, "greedy": greedy,
               "per_ablation": per_ablation, "per_run": per_run}
-    if args.get("gif", True) and hasattr(study.base_env, "observe"):
-        i = int(args.get("gif_run", 0))
+    if gif_on and hasattr(study.base_env, "observe"):
+        i = gif_run
         params_i = jax.tree_util.tree_map(lambda x: x[i], rs.params)
         ep_i = env_params if axes is None else jax.tree_util.tree_map(lambda x: x[i], env_params)
         gif = run_dir / f"eval_{masks}.gif"

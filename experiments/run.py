@@ -36,6 +36,7 @@ from experiments.config import DEFAULTS, ConfigError, resolve_config
 from experiments.study import build_study, default_seeds, run_dir_name
 from mrbt_jax import sharding as shd
 from mrbt_jax.sharding import MeshError
+from mrbt_jax.spec import SpecError
 
 WINDOW_KEYS = ("episodes", "successes", "return_sum", "length_sum", "reward_sum")
 LOSS_KEYS = ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")
@@ -132,7 +133,7 @@ def main(argv: list[str] | None = None) -> Path:
     t_start = time.perf_counter()
     try:
         study = build_study(cfg, seeds)
-    except MeshError as e:
+    except (ConfigError, MeshError, SpecError) as e:
         raise SystemExit(f"error: {e}") from None
     primary = jax.process_index() == 0  # multi-host: one process writes the run folder
     pcfg = study.ppo_cfg

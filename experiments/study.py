@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.config import SPEC_DIR, ppo_config
+from experiments.config import SPEC_DIR, ConfigError, ppo_config
 from mrbt_jax import ppo
 from mrbt_jax import sharding as shd
 from mrbt_jax.wrappers import ABLATIONS, AutoReset, MRBTWrapper
@@ -34,7 +34,10 @@ def make_base_env(cfg: dict):
     make = getattr(envs, "make", None)
     if make is None:
         from envs.registry import make
-    return make(cfg["env"], stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
+    try:
+        return make(cfg["env"], stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
+    except (KeyError, TypeError, ValueError) as e:  # unknown env, unknown or bad env_kwargs
+        raise ConfigError(f"env={cfg['env']}: {e.args[0] if e.args else e}") from None
 
 
 def run_spec_path(cfg: dict, task_space_name: str) -> Path:

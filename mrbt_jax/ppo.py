@@ -75,9 +75,26 @@ class PPOConfig:
 
     def validate(self) -> "PPOConfig":
         errs = []
-        for name in ("total_steps", "num_envs", "num_steps", "minibatch_size", "update_epochs", "window"):
+        for f in dataclasses.fields(self):
+            v, kind = getattr(self, f.name), str(f.type)  # annotations are strings here
+            ok = (isinstance(v, bool) if kind == "bool" else
+                  isinstance(v, int) and not isinstance(v, bool) if kind == "int" else
+                  isinstance(v, (int, float)) and not isinstance(v, bool))
+            if not ok:
+                wanted = {"bool": "true or false", "int": "an int"}.get(kind, "a number")
+                errs.append(f"{f.name} must be {wanted} (got {v!r})")
+        if errs:
+            raise ValueError("invalid PPO config: " + "; ".join(errs))
+        for name in ("total_steps", "num_envs", "num_steps", "minibatch_size", "update_epochs", "window",
+                     "mission_vocab", "lr", "clip_eps", "max_grad_norm", "adam_eps"):
             if getattr(self, name) <= 0:
                 errs.append(f"{name} must be positive (got {getattr(self, name)})")
+        for name in ("ent_coef", "vf_coef"):
+            if getattr(self, name) < 0:
+                errs.append(f"{name} must be >= 0 (got {getattr(self, name)})")
+        for name in ("gamma", "gae_lambda"):
+            if not 0 <= getattr(self, name) <= 1:
+                errs.append(f"{name} must be in [0, 1] (got {getattr(self, name)})")
         if not errs:
             if self.steps_per_update % self.minibatch_size:
                 errs.append(f"num_envs*num_steps = {self.steps_per_update} is not a multiple of "

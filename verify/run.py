@@ -47,10 +47,12 @@ def config_from(args: dict) -> VerifyConfig:
             if v.lower() not in _BOOL:
                 raise SystemExit(f"{k} must be true or false, got {v!r}")
             kw[k] = _BOOL[v.lower()]
-        elif isinstance(default, int):
-            kw[k] = int(v)
-        elif isinstance(default, float):
-            kw[k] = float(v)
+        elif isinstance(default, (int, float)):
+            kind = type(default)
+            try:
+                kw[k] = kind(v)
+            except ValueError:
+                raise SystemExit(f"{k} must be {'an int' if kind is int else 'a number'}, got {v!r}") from None
         else:
             kw[k] = v
     try:
@@ -98,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__)
         return 0
     args = parse_args(argv)
+    config = config_from(args)  # unknown keys and bad values first
     if ("spec" in args) == ("config" in args):
         raise SystemExit("give exactly one of config=<task space> or spec=<file>")
     if "spec" in args:
@@ -108,10 +111,12 @@ def main(argv: list[str] | None = None) -> int:
             print(note, flush=True)
     if not path.exists():
         raise SystemExit(f"spec file not found: {path}")
-    config = config_from(args)
-    from mrbt_jax.spec import load_spec
+    from mrbt_jax.spec import SpecError, load_spec
 
-    spec = load_spec(path)
+    try:
+        spec = load_spec(path)
+    except SpecError as e:
+        raise SystemExit(f"error: {e}") from None
     print(f"verifying {path} ({spec.task_space}, {len(spec.subtasks)} subtasks) with H={config.horizon}, "
           f"N={config.n_distinct}, timeout {config.timeout_s:g} s per check", flush=True)
 

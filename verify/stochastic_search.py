@@ -204,15 +204,31 @@ def main(argv=None):
         if k not in valid:
             raise SystemExit(f"unknown key {k!r}; valid keys: {', '.join(valid)}")
         args[k] = v
+    from mrbt_jax.spec import SpecError
+    from mrbt_jax.wrappers import ABLATIONS
+
     name = args.get("env", "doorkey")
-    env = envs.make(name, stochastic=True)
-    spec = load_spec(args.get("spec", shipped_spec_path(env.task_space.name)))
-    seeds = [int(s) for s in args.get("seeds", "0").split(",") if s.strip()]
+    if args.get("ablation", "mrbt") not in ABLATIONS:
+        raise SystemExit(f"ablation={args['ablation']!r}; valid: {', '.join(ABLATIONS)}")
+    try:
+        seeds = [int(s) for s in args.get("seeds", "0").split(",") if s.strip()]
+        max_states = int(args.get("max_states", 400_000))
+    except ValueError:
+        raise SystemExit(f"seeds must be a comma list of ints and max_states an int, got "
+                         f"seeds={args.get('seeds', '0')!r} max_states={args.get('max_states', 400_000)!r}") from None
+    try:
+        env = envs.make(name, stochastic=True)
+        spec = load_spec(args.get("spec", shipped_spec_path(env.task_space.name)))
+    except (KeyError, SpecError) as e:
+        raise SystemExit(f"error: {e.args[0] if isinstance(e, KeyError) else e}") from None
+    if not hasattr(env, "step_with_draw"):
+        raise SystemExit(f"error: env={name}: the search needs a MiniGrid environment (doorkey, lockedroom, "
+                         "dronesupplier)")
     out = Path(args.get("out", f"results/verify/{name}-stochastic-search.json"))
     report = {"env": name, "spec": str(args.get("spec", shipped_spec_path(env.task_space.name))),
               "ablation": args.get("ablation", "mrbt"), "draws": DRAWS, "runs": []}
     for seed in seeds:
-        res = search(env, spec, seed, args.get("ablation", "mrbt"), int(args.get("max_states", 400_000)))
+        res = search(env, spec, seed, args.get("ablation", "mrbt"), max_states)
         report["runs"].append(res.to_dict())
         partial = "" if res.complete else " (search stopped at max_states: incomplete)"
         print(f"seed {seed}: {res.reachable} reachable states, {res.num_traps} traps{partial} ({res.seconds:.0f} s)",

@@ -111,6 +111,15 @@ def test_config_validation_and_presets():
         ppo.make_config("fast", minibatch_size=1000)
     with pytest.raises(ValueError, match="unknown PPO preset"):
         ppo.make_config("slow")
+    # wrong types and ranges are refused before anything is traced
+    for bad, msg in [(dict(lr="x"), "lr must be a number"), (dict(num_envs=2.5), "num_envs must be an int"),
+                     (dict(num_envs=True), "num_envs must be an int"),
+                     (dict(norm_adv=1), "norm_adv must be true or false"),
+                     (dict(gamma=1.5), r"gamma must be in \[0, 1\]"), (dict(lr=0.0), "lr must be positive"),
+                     (dict(ent_coef=-0.1), "ent_coef must be >= 0")]:
+        with pytest.raises(ValueError, match=msg):
+            ppo.make_config("fast", **bad)
+    assert ppo.make_config("fast", lr=1).lr == 1  # an int where a float is declared is a number
 
 
 SMALL = dict(total_steps=16 * 64 * 20, num_envs=16, num_steps=64, minibatch_size=256, update_epochs=4,

@@ -1,0 +1,74 @@
+"""Bad input to the command-line tools ends in one "error: ..." line (SystemExit), never in a
+traceback from deep inside JAX, and nothing is trained or written first."""
+
+from __future__ import annotations
+
+import pytest
+
+from experiments import evaluate
+from experiments import run as run_cli
+from verify import run as verify_cli
+from verify import stochastic_search
+
+
+def _exit_message(fn, argv) -> str:
+    with pytest.raises(SystemExit) as e:
+        fn(argv)
+    assert isinstance(e.value.code, str), e.value.code
+    return e.value.code
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["ppo.lr=x"], "lr must be a number (got 'x')"),
+    (["ppo.num_envs=2.5"], "num_envs must be an int"),
+    (["ppo.gamma=2"], "gamma must be in [0, 1]"),
+    (["env_kwargs.foo=1"], "unexpected keyword argument 'foo'"),
+    (["spec=/nonexistent/spec.yaml"], "spec: file not found: /nonexistent/spec.yaml"),
+])
+def test_run_rejects_bad_values(tmp_path, argv, message):
+    msg = _exit_message(run_cli.main, ["config=lockedroom", f"out={tmp_path}", "progress=false", *argv])
+    assert msg.startswith("error: ") and message in msg
+    assert not any(tmp_path.iterdir())  # no run folder was started
+
+
+def test_run_rejects_a_malformed_spec_file(tmp_path):
+    bad = tmp_path / "spec.yaml"
+    bad.write_text("- just\n- a list\n")
+    msg = _exit_message(run_cli.main, ["config=lockedroom", f"spec={bad}", f"out={tmp_path / 'runs'}"])
+    assert "expected a mapping at the top level" in msg
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run=/nonexistent/run"], "not a run folder of experiments.run (no config.yaml)"),
+    (["run=.", "episodes=0"], "episodes must be a positive int, got 0"),
+    (["run=.", "greedy=maybe"], "greedy must be true or false, got 'maybe'"),
+    (["run=.", "gif_run=-1"], "gif_run must be an int >= 0"),
+    (["run=.", "masks=some"], "masks='some'; valid: run, mrbt, none"),
+])
+def test_evaluate_rejects_bad_values(argv, message):
+    assert message in _exit_message(evaluate.main, argv)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["env=lockedroom"], "unknown key 'env'; valid keys: config, spec"),
+    (["config=lockedroom", "horizon=abc"], "horizon must be an int, got 'abc'"),
+    (["config=lockedroom", "timeout_s=soon"], "timeout_s must be a number, got 'soon'"),
+])
+def test_verify_rejects_bad_values(argv, message):
+    assert message in _exit_message(verify_cli.main, argv)
+
+
+def test_verify_rejects_a_malformed_spec_file(tmp_path):
+    bad = tmp_path / "spec.yaml"
+    bad.write_text("task_space: [unclosed\n")
+    assert _exit_message(verify_cli.main, [f"spec={bad}"]).startswith("error: ")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["env=nosuch"], "unknown environment 'nosuch'"),
+    (["env=doorkey", "seeds=x"], "seeds must be a comma list of ints"),
+    (["env=doorkey", "ablation=foo"], "ablation='foo'; valid: task, procedure, rbt, mrbt"),
+])
+def test_stochastic_search_rejects_bad_values(argv, message):
+    assert message in _exit_message(stochastic_search.main, argv)
