@@ -89,6 +89,12 @@ def parse_opts(argv):
                 raise ValueError
         except ValueError:
             raise BenchError(f"{k} must be a positive int, got {opts[k]!r}") from None
+    for k in ("log2s", "train_log2s"):
+        try:
+            if any(int(x) < 0 for x in _list(opts[k])):
+                raise ValueError
+        except ValueError:
+            raise BenchError(f"{k} must be a comma list of ints >= 0, got {opts[k]!r}") from None
     for k in ("budget_s", "train_budget_s"):
         try:
             float(opts[k])

@@ -29,6 +29,8 @@ def test_options_are_validated():
         bench.parse_opts(["max_log=3"])
     with pytest.raises(SystemExit, match="unknown"):
         bench.parse_opts(["workloads=ours,gymnax"])
+    with pytest.raises(SystemExit, match="log2s must be a comma list of ints"):
+        bench.parse_opts(["log2s=8,x"])
     opts = bench.parse_opts(["min_log2=8", "max_log2=13", "log2_step=2"])
     assert bench.batch_log2s(opts) == [8, 10, 12, 13]
     assert bench.batch_log2s(bench.parse_opts(["log2s=16,8,13"])) == [8, 13, 16]
