@@ -258,6 +258,9 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
     `mesh` (mrbt_jax.sharding.make_mesh): the environments of the run are split over its "data"
     axis and the parameters replicated; the program is otherwise the one-device program."""
     config.validate()
+    if not isinstance(env, AutoReset):  # finished episodes must restart inside the rollout's scan
+        raise TypeError(f"make_trainer needs an auto-resetting environment: wrap it as "
+                        f"mrbt_jax.wrappers.AutoReset(env) (got {type(env).__name__})")
     A = env.num_actions
     N, T = config.num_envs, config.num_steps
     if N % data_size(mesh):
@@ -381,7 +384,7 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_reset, num_episodes), env_params)
         # only each env's first episode counts: skip AutoReset's reset (under vmap a fresh layout
         # for every env on every step)
-        env_step = env.step_without_reset if isinstance(env, AutoReset) else env.step
+        env_step = env.step_without_reset
 
         def step(carry, _):
             obs, state, key, ended, success, length = carry

@@ -120,6 +120,8 @@ def test_config_validation_and_presets():
         with pytest.raises(ValueError, match=msg):
             ppo.make_config("fast", **bad)
     assert ppo.make_config("fast", lr=1).lr == 1  # an int where a float is declared is a number
+    with pytest.raises(TypeError, match=r"wrap it as mrbt_jax.wrappers.AutoReset\(env\)"):
+        ppo.make_trainer(ppo.make_config("fast"), _corridor_env("rbt").env)  # the bare MRBTWrapper
 
 
 SMALL = dict(total_steps=16 * 64 * 20, num_envs=16, num_steps=64, minibatch_size=256, update_epochs=4,
