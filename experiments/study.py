@@ -111,18 +111,10 @@ class Study:
         return self._cache[key]
 
     def init_fn(self):
-        """Batched init. Runs are initialised one by one with one jitted single-run init and then
-        stacked: a vmapped network init of 8+ runs deadlocked XLA:CPU (jax 0.10.2) here."""
-        single = self._cached("init1", lambda: jax.jit(self.trainer.init))
-
-        def init(keys, params):
-            outs = []
-            for i in range(keys.shape[0]):
-                p = params if self.params_axes is None else jax.tree_util.tree_map(lambda x: x[i], params)
-                outs.append(single(keys[i], p))
-            return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *outs)
-
-        return init
+        """Batched init: one jitted, vmapped program for all runs. (Before networks.orthogonal drew
+        a batch one key at a time, this deadlocked XLA:CPU with jaxlib 0.10.2, and runs were
+        initialised one by one.)"""
+        return self._cached("init", lambda: jax.jit(jax.vmap(self.trainer.init, in_axes=(0, self.params_axes))))
 
     def abstract_state(self):
         keys = jax.ShapeDtypeStruct((self.num_runs,), jax.eval_shape(lambda: jax.random.key(0)).dtype)
@@ -197,7 +189,7 @@ def check_mission_range(env, vocab: int, base=None):
     """Mission token ids of `env` (wrapping `base`) must stay below the network's mission_vocab.
     A MiniGrid codec bounds its ids statically (len(vocab) - 1); any other env is checked on one
     reset, jitted: an eager reset is hundreds of single-op dispatches (13 s of compiles on the
-    2-core CPU) and eager dispatch has stalled XLA:CPU before."""
+    2-core CPU)."""
     codec_vocab = mission_vocab_of(env if base is None else base)
     if codec_vocab is not None:
         top = codec_vocab - 1

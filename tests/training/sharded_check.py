@@ -27,7 +27,7 @@ def trainer_level(layouts) -> dict:
                           total_steps=UPDATES * 256)
     keys = jnp.stack([jax.random.key(s) for s in range(4)])
 
-    # one init per run, stacked (as experiments.study does: a vmapped init can stall XLA:CPU)
+    # one init per run, stacked: the reference the sharded runs must reproduce
     init = jax.jit(ppo.make_trainer(cfg, env).init)
     rs0 = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *[init(k) for k in keys])
 

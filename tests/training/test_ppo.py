@@ -140,7 +140,7 @@ def test_short_training_learns_and_is_deterministic():
     trainer = ppo.make_trainer(cfg, env)
     train = jax.jit(ppo.make_train(cfg, env))
     rs, m = train(jax.random.key(0))
-    rs0 = jax.jit(trainer.init)(jax.random.key(0))  # jitted: eager op-by-op dispatch can stall XLA:CPU
+    rs0 = jax.jit(trainer.init)(jax.random.key(0))  # jitted: one dispatch, not hundreds of eager ops
     ev = jax.jit(trainer.evaluate, static_argnums=(3, 4, 5))
     random_sr = float(ev(rs0.params, jax.random.key(5), None, 512, 30, False)["success_rate"])
     trained_sr = float(ev(rs.params, jax.random.key(5), None, 512, 30, False)["success_rate"])
@@ -160,7 +160,7 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     cfg = ppo.make_config("fast", **{**SMALL, "total_steps": 16 * 64 * 4})
     trainer = ppo.make_trainer(cfg, env)
     run = jax.jit(trainer.run, static_argnums=2)
-    init = jax.jit(trainer.init)  # jitted: eager op-by-op dispatch stalled XLA:CPU (jax 0.10.2) once in CI
+    init = jax.jit(trainer.init)  # jitted: one dispatch, not hundreds of eager ops
     rs0 = init(jax.random.key(3))
     full, m_full = run(rs0, None, 4)
     half, m_a = run(rs0, None, 2)
