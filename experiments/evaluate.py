@@ -119,7 +119,7 @@ def main(argv=None):
     result = {"run": str(run_dir), "updates": updates, "masks": masks, "episodes": episodes, "greedy": greedy,
               "per_ablation": per_ablation, "per_run": per_run}
     if gif_on and hasattr(study.base_env, "observe"):
-        i = gif_run
+        i = gif_run  # the run whose policy the GIF shows
         params_i = jax.tree_util.tree_map(lambda x: x[i], rs.params)
         ep_i = env_params if axes is None else jax.tree_util.tree_map(lambda x: x[i], env_params)
         gif = run_dir / f"eval_{masks}.gif"

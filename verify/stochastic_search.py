@@ -73,6 +73,20 @@ def _describe(env_state, tree_state, mask, action_names) -> dict:
             "allowed": [a for a, m in zip(action_names, np.asarray(mask)) if m]}
 
 
+def check_searchable(env) -> None:
+    """ValueError unless `env` is a stochastic MiniGrid env whose drop probability the two draws
+    of DRAWS can express."""
+    if not hasattr(env, "step_with_draw"):
+        raise ValueError(f"{env!r} has no step_with_draw: the search needs a MiniGrid env (doorkey, lockedroom, "
+                         "dronesupplier)")
+    if not getattr(env, "stochastic", False):
+        raise ValueError(f"{env!r} is deterministic; build it with stochastic=True")
+    drop = float(env.default_params.drop_prob)
+    if not 0.0 < drop < max(DRAWS):
+        raise ValueError(f"drop probability {drop} must lie in (0, {max(DRAWS)}) for the two draws "
+                         f"{DRAWS} to mean 'drop' and 'no drop'")
+
+
 def search(env, spec, seed: int = 0, ablation: str = "mrbt", max_states: int = 400_000, keep: int = 20,
            batch: int = 2048) -> SearchResult:
     """Reachable states and traps of `env` (a stochastic MiniGrid env) under `spec`'s masks,
@@ -80,15 +94,9 @@ def search(env, spec, seed: int = 0, ablation: str = "mrbt", max_states: int = 4
     from envs.minigrid.core import MiniGridParams
     from mrbt_jax.wrappers import MRBTWrapper
 
-    if not hasattr(env, "step_with_draw"):
-        raise TypeError(f"{env!r} has no step_with_draw: the search needs a MiniGrid env")
-    if not getattr(env, "stochastic", False):
-        raise ValueError(f"{env!r} is deterministic; build it with stochastic=True")
+    check_searchable(env)
     wrapper = MRBTWrapper(_ExplicitDraw(env), spec, ablation)
     base = env.default_params
-    if not 0.0 < float(base.drop_prob) < max(DRAWS):
-        raise ValueError(f"drop probability {float(base.drop_prob)} must lie in (0, {max(DRAWS)}) for the two draws "
-                         f"{DRAWS} to mean 'drop' and 'no drop'")
     params = MiniGridParams(max_steps=jnp.int32(2**30), drop_prob=base.drop_prob)
     num_actions = env.num_actions
     draws = jnp.asarray(DRAWS, jnp.float32)
@@ -204,7 +212,6 @@ def main(argv=None):
         if k not in valid:
             raise SystemExit(f"unknown key {k!r}; valid keys: {', '.join(valid)}")
         args[k] = v
-    from mrbt_jax.spec import SpecError
     from mrbt_jax.wrappers import ABLATIONS
 
     name = args.get("env", "doorkey")
@@ -218,12 +225,10 @@ def main(argv=None):
                          f"seeds={args.get('seeds', '0')!r} max_states={args.get('max_states', 400_000)!r}") from None
     try:
         env = envs.make(name, stochastic=True)
+        check_searchable(env)
         spec = load_spec(args.get("spec", shipped_spec_path(env.task_space.name)))
-    except (KeyError, SpecError) as e:
+    except (KeyError, ValueError) as e:  # unknown env, not searchable, bad spec (a SpecError)
         raise SystemExit(f"error: {e.args[0] if isinstance(e, KeyError) else e}") from None
-    if not hasattr(env, "step_with_draw"):
-        raise SystemExit(f"error: env={name}: the search needs a MiniGrid environment (doorkey, lockedroom, "
-                         "dronesupplier)")
     out = Path(args.get("out", f"results/verify/{name}-stochastic-search.json"))
     report = {"env": name, "spec": str(args.get("spec", shipped_spec_path(env.task_space.name))),
               "ablation": args.get("ablation", "mrbt"), "draws": DRAWS, "runs": []}

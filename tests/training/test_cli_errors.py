@@ -39,36 +39,25 @@ def test_run_rejects_a_malformed_spec_file(tmp_path):
     assert not (tmp_path / "runs").exists()
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["run=/nonexistent/run"], "not a run folder of experiments.run (no config.yaml)"),
-    (["run=.", "episodes=0"], "episodes must be a positive int, got 0"),
-    (["run=.", "greedy=maybe"], "greedy must be true or false, got 'maybe'"),
-    (["run=.", "gif_run=-1"], "gif_run must be an int >= 0"),
-    (["run=.", "masks=some"], "masks='some'; valid: run, mrbt, none"),
-])
-def test_evaluate_rejects_bad_values(argv, message):
-    assert message in _exit_message(evaluate.main, argv)
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["env=lockedroom"], "unknown key 'env'; valid keys: config, spec"),
-    (["config=lockedroom", "horizon=abc"], "horizon must be an int, got 'abc'"),
-    (["config=lockedroom", "timeout_s=soon"], "timeout_s must be a number, got 'soon'"),
-])
-def test_verify_rejects_bad_values(argv, message):
-    assert message in _exit_message(verify_cli.main, argv)
+@pytest.mark.parametrize("tool, argv, message", [
+    (evaluate.main, ["run=/nonexistent/run"], "not a run folder of experiments.run (no config.yaml)"),
+    (evaluate.main, ["run=.", "episodes=0"], "episodes must be a positive int, got 0"),
+    (evaluate.main, ["run=.", "greedy=maybe"], "greedy must be true or false, got 'maybe'"),
+    (evaluate.main, ["run=.", "gif_run=-1"], "gif_run must be an int >= 0"),
+    (evaluate.main, ["run=.", "masks=some"], "masks='some'; valid: run, mrbt, none"),
+    (verify_cli.main, ["env=lockedroom"], "unknown key 'env'; valid keys: config, spec"),
+    (verify_cli.main, ["config=lockedroom", "horizon=abc"], "horizon must be an int, got 'abc'"),
+    (verify_cli.main, ["config=lockedroom", "timeout_s=soon"], "timeout_s must be a number, got 'soon'"),
+    (stochastic_search.main, ["env=nosuch"], "unknown environment 'nosuch'"),
+    (stochastic_search.main, ["env=doorkey", "seeds=x"], "seeds must be a comma list of ints"),
+    (stochastic_search.main, ["env=doorkey", "ablation=foo"], "ablation='foo'; valid: task, procedure, rbt, mrbt"),
+    (stochastic_search.main, ["env=lockedroom", "spec=/nonexistent.yaml"], "spec: file not found"),
+], ids=lambda x: x.__module__ if callable(x) else None)
+def test_tools_reject_bad_values(tool, argv, message):
+    assert message in _exit_message(tool, argv)
 
 
 def test_verify_rejects_a_malformed_spec_file(tmp_path):
     bad = tmp_path / "spec.yaml"
     bad.write_text("task_space: [unclosed\n")
     assert _exit_message(verify_cli.main, [f"spec={bad}"]).startswith("error: ")
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["env=nosuch"], "unknown environment 'nosuch'"),
-    (["env=doorkey", "seeds=x"], "seeds must be a comma list of ints"),
-    (["env=doorkey", "ablation=foo"], "ablation='foo'; valid: task, procedure, rbt, mrbt"),
-])
-def test_stochastic_search_rejects_bad_values(argv, message):
-    assert message in _exit_message(stochastic_search.main, argv)
