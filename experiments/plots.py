@@ -4,7 +4,10 @@
 
 The success rate of a window is successes / episodes ended in it (REFERENCE.md); windows with no
 ended episode are skipped per seed, and `smooth` averages that many windows (pooled counts) so
-the curve reads like the paper's figures.
+the curve reads like the paper's figures. A pooled point needs at least `min_episodes` ended
+episodes (default: the run's envs per seed, from config.yaml): with many envs a window spans few
+steps per env, episodes that all began together time out together, and a pool that misses
+those bursts would count only the early, successful ends.
 """
 
 from __future__ import annotations
@@ -20,8 +23,9 @@ COLORS = {"task": "tab:grey", "procedure": "tab:orange", "rbt": "tab:blue", "mrb
 ORDER = ("task", "procedure", "rbt", "mrbt")
 
 
-def load_curves(csv_path: Path, smooth: int = 10):
-    """-> {ablation: (env_steps[n], success[seeds, n])} with pooled smoothing over windows."""
+def load_curves(csv_path: Path, smooth: int = 10, min_episodes: int = 1):
+    """-> {ablation: (env_steps[n], success[seeds, n])} with pooled smoothing over windows; NaN
+    where fewer than min_episodes episodes ended in the pool."""
     counts: dict = defaultdict(lambda: defaultdict(dict))
     with open(csv_path) as f:
         for row in csv.DictReader(f):
@@ -39,18 +43,42 @@ def load_curves(csv_path: Path, smooth: int = 10):
             ep_s = np.convolve(ep, np.ones(k), "full")[: len(ep)]
             su_s = np.convolve(su, np.ones(k), "full")[: len(su)]
             with np.errstate(invalid="ignore", divide="ignore"):
-                rates.append(np.where(ep_s > 0, su_s / ep_s, np.nan))
+                rates.append(np.where(ep_s >= max(1, min_episodes), su_s / ep_s, np.nan))
         curves[ablation] = (steps, np.array(rates))
     return curves
 
 
-def plot_success(csv_path, out_png, title: str = "", smooth: int = 10):
+def first_reach(csv_path: Path, threshold: float = 0.8, smooth: int = 10, min_episodes: int = 1) -> dict:
+    """{ablation: env steps of the first pooled window whose seed-mean success >= threshold, or None}."""
+    import warnings
+
+    out = {}
+    for ablation, (steps, rates) in load_curves(Path(csv_path), smooth, min_episodes).items():
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # pools with too few ended episodes in every seed
+            hit = np.nonzero(np.nan_to_num(np.nanmean(rates, 0) if rates.size else rates) >= threshold)[0]
+        out[ablation] = int(steps[hit[0]]) if hit.size else None
+    return out
+
+
+def run_num_envs(run_dir: Path) -> int:
+    """Envs per seed of a run folder (config.yaml's ppo.num_envs), 1 when it does not say."""
+    import yaml
+
+    path = Path(run_dir) / "config.yaml"
+    if not path.exists():
+        return 1
+    ppo = (yaml.safe_load(path.read_text()) or {}).get("ppo") or {}
+    return int(ppo.get("num_envs", 1))
+
+
+def plot_success(csv_path, out_png, title: str = "", smooth: int = 10, min_episodes: int = 1):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves = load_curves(Path(csv_path), smooth)
+    curves = load_curves(Path(csv_path), smooth, min_episodes)
     fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
     for ablation in sorted(curves, key=lambda a: ORDER.index(a) if a in ORDER else 99):
         steps, rates = curves[ablation]
@@ -77,13 +105,15 @@ def main(argv=None):
     from experiments.config import parse_overrides
 
     args = dict(parse_overrides(sys.argv[1:] if argv is None else argv))
-    unknown = set(args) - {"run", "smooth", "out", "title"}
+    unknown = set(args) - {"run", "smooth", "out", "title", "min_episodes"}
     if unknown or "run" not in args:
-        raise SystemExit(f"usage: python -m experiments.plots run=<folder> [smooth=10] [out=...] [title=...]"
+        raise SystemExit("usage: python -m experiments.plots run=<folder> [smooth=10] [min_episodes=<envs>] "
+                         f"[out=...] [title=...]"
                          f"{'; unknown keys ' + ', '.join(sorted(unknown)) if unknown else ''}")
     run = Path(str(args["run"]))
     out = Path(str(args.get("out", run / "success.png")))
-    plot_success(run / "metrics.csv", out, title=str(args.get("title", run.name)), smooth=int(args.get("smooth", 10)))
+    plot_success(run / "metrics.csv", out, title=str(args.get("title", run.name)), smooth=int(args.get("smooth", 10)),
+                 min_episodes=int(args.get("min_episodes", run_num_envs(run))))
     print(out)
 
 

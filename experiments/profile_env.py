@@ -10,7 +10,9 @@ Each part is a jitted `lax.scan` of `--steps` steps over 2^log2 envs (random act
   `apply_nodrop`: the action rules alone (what a deterministic env would pay without the drop);
 - `observe`: the egocentric view only (the agent turns each step so the view changes);
   `observe_bits`: the same view with `visibility_bitwise` (shifts instead of the row table);
-- `success`: `fast_success` only; `predicates`: the labeling function only;
+  `observe_fused`: the same view without the occlusion's fusion barriers (`materialise=False`);
+- `success`: `fast_success` only; `predicates`: the labeling function only (the backend's
+  first-cell search), `predicates_segment` / `predicates_dense`: with either search forced;
 - `reset`: a fresh `env.reset` for every env on every step (the auto-reset's worst case);
 - `raw`: `vmap(env.step)` without reset; `autoreset`: `AutoReset.batch_step` (the bench's `ours`);
 - `mrbt`: the same with `MRBTWrapper(..., "mrbt")` (the bench's `ours+mrbt`).
@@ -25,6 +27,7 @@ Writes `<out>/profile_env.json` and `<out>/profile_env.md`.
 from __future__ import annotations
 
 import argparse
+import functools
 import gzip
 import json
 import os
@@ -39,10 +42,11 @@ import envs
 from envs.minigrid.constants import VIEW_SIZE
 from envs.minigrid.core import apply_action, stochastic_drop
 from envs.minigrid.observation import observe, visibility
+from envs.minigrid.predicates import first_cells, first_cells_dense, first_cells_segment, predicates
 from experiments.bench_env import device_description, spread_step_counts
 
-PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "success", "predicates", "reset", "raw", "autoreset",
-         "mrbt")
+PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "observe_fused", "success", "predicates",
+         "predicates_segment", "predicates_dense", "reset", "raw", "autoreset", "mrbt")
 
 
 def visibility_bitwise(see_through):
@@ -109,18 +113,21 @@ def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
                 return out.state.replace(step_count=s.step_count + 1), out.reached_goal
             states, flag = jax.vmap(one)(states, actions)
             acc = jnp.sum(flag).astype(jnp.float32)
-        elif part in ("observe", "observe_bits"):
+        elif part in ("observe", "observe_bits", "observe_fused"):
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4)
-            vis = visibility if part == "observe" else visibility_bitwise
+            vis = {"observe": visibility, "observe_bits": visibility_bitwise,
+                   "observe_fused": functools.partial(visibility, materialise=False)}[part]
             obs = jax.vmap(lambda st: observe(st, vis))(states)
         elif part == "success":
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4,
                                     agent_pos=states.agent_pos.at[:, 0].set(1 + (states.agent_pos[:, 0] % 3)))
             acc = jnp.sum(jax.vmap(base.fast_success)(states)).astype(jnp.float32)
-        elif part == "predicates":
+        elif part.startswith("predicates"):
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4,
                                     agent_pos=states.agent_pos.at[:, 0].set(1 + (states.agent_pos[:, 0] % 3)))
-            acc = _leaf_sum(jax.vmap(base.predicates)(states))
+            search = {"predicates": first_cells, "predicates_segment": first_cells_segment,
+                      "predicates_dense": first_cells_dense}[part]
+            acc = _leaf_sum(jax.vmap(lambda st: predicates(st, search))(states))
         elif part == "reset":
             obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
         else:

@@ -23,7 +23,6 @@ import dataclasses
 import json
 import sys
 import time
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -229,25 +228,21 @@ def main(argv: list[str] | None = None) -> Path:
     from experiments.plots import plot_success
 
     title = f"{cfg['env']}{' (stochastic)' if cfg['stochastic'] else ''}"
-    plot_success(run_dir / "metrics.csv", run_dir / "success.png", title=title)
-    from experiments.plots import load_curves
+    plot_success(run_dir / "metrics.csv", run_dir / "success.png", title=title, min_episodes=pcfg.num_envs)
+    from experiments.plots import first_reach
 
-    to_80 = {}
-    for a, (steps, rates) in load_curves(run_dir / "metrics.csv", smooth=10).items():
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # windows with no ended episode in any seed
-            hit = np.nonzero(np.nan_to_num(np.nanmean(rates, 0) if rates.size else rates) >= 0.8)[0]
-        to_80[a] = None if not hit.size else {
-            "env_steps": int(steps[hit[0]]),
-            "train_wall_s_est": round(float(steps[hit[0]]) / (nu * spu) * train_s, 1) if train_s else None}
+    to_80 = {a: None if at is None else {
+        "env_steps": at, "train_wall_s_est": round(at / (nu * spu) * train_s, 1) if train_s else None}
+        for a, at in first_reach(run_dir / "metrics.csv", 0.8, smooth=10, min_episodes=pcfg.num_envs).items()}
     summary = {"device": device, "placement": placement, "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
                "compile_s": round(compile_s, 2), "train_s": round(train_s, 2),
                "env_steps_per_s": round(steps_trained / train_s, 1) if train_s else None,
                "eval_s": round(eval_s, 2), "wall_s": round(time.perf_counter() - t_start, 2),
                "last_windows_success": _last_success(metrics, labels, study.ablations),
                "final_eval_success": {a: v["mean"] for a, v in per_ablation.items()},
-               # first window where the seed-mean success rate (10-window pooled) reaches 0.8; the
-               # wall time is the training time of this command scaled to that step (compile excluded)
+               # first window where the seed-mean success rate (10-window pooled, >= num_envs ended
+               # episodes per pool) reaches 0.8; the wall time is the training time of this command
+               # scaled to that step (compile excluded)
                "reach_80pct": to_80}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))

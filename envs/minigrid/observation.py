@@ -13,6 +13,7 @@ Invisible cells encode as zeros; the agent's own cell shows the carried object (
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -63,14 +64,27 @@ _ROW_TABLE = _row_closure_table()
 _BITS = (1 << np.arange(_V)).astype(np.int32)
 
 
-def visibility(see_through):
+def _materialise(x):
+    # A fusion barrier on accelerators only: XLA:CPU does not re-derive the rows per output
+    # element, and there the barrier only cost (observe alone 1.3-1.7x slower on the 2-core VM).
+    return jax.lax.platform_dependent(x, cpu=lambda y: y, default=jax.lax.optimization_barrier)
+
+
+def visibility(see_through, materialise: bool = True):
     """process_vis: bool[7, 7] ([vx, vy]) of see-through cells -> bool[7, 7] visible mask.
 
     Rows are 7-bit masks (bit vx); each row's sideways closure is one table lookup, then the
-    visible see-through cells light their three neighbours in the next row."""
+    visible see-through cells light their three neighbours in the next row. `materialise=False`
+    drops the fusion barriers (same values; kept to measure what they save)."""
+    barrier = _materialise if materialise else (lambda x: x)
     table = jnp.asarray(_ROW_TABLE)
     bits = jnp.asarray(_BITS)
     t_rows = jnp.sum(see_through.astype(jnp.int32) * bits[:, None], axis=0)  # int32[7], one per vy
+    # The barriers make XLA:GPU materialise the 7 row words (twice 28 bytes per env). Without
+    # them the whole chain below is fused into the kernel that writes the image, and every one of
+    # its 147 output bytes re-derives the rows it depends on, each from 7 gathered cells: on an
+    # H100 at 2^16 envs that one kernel took 85 % of a LockedRoom step (docs/performance.md).
+    t_rows = barrier(t_rows)
     full = (1 << _V) - 1
     seeds = jnp.int32(1 << _HALF)
     rows = [None] * _V
@@ -79,7 +93,7 @@ def visibility(see_through):
         rows[vy] = m
         s = m & t_rows[vy]
         seeds = (s | (s << 1) | (s >> 1)) & full
-    m = jnp.stack(rows)  # [vy]
+    m = barrier(jnp.stack(rows))  # [vy]
     return ((m[None, :] & bits[:, None]) != 0)
 
 

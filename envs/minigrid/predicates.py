@@ -5,8 +5,11 @@ an occluded one: the paper's occlusion is the agent standing on the object's cel
 the goal), which hides it from the egocentric view. If several objects of one type and colour
 exist, the first in row-major order is reported.
 
-One pass over the grid: every visible key/door/box cell gets a slot id (type, colour) and a
-segment-min finds the first cell of each slot (cheaper than one masked scan per slot).
+One pass over the grid: every visible key/door/box cell gets a slot id (type, colour), visible
+goal cells one more slot, and a first-cell search finds the first cell of each slot. The search
+has two implementations with the same result, picked per backend: a segment-min (a scatter) on
+the CPU, where the dense alternatives measured slower (docs/performance.md), and a dense masked
+min on accelerators, where the scatter's atomics were the largest part of labelling.
 """
 
 from __future__ import annotations
@@ -21,32 +24,59 @@ from envs.minigrid.schema import COLORS
 _NC = len(COLORS)
 _TRACKED = (KEY, DOOR, BOX)  # slot block k holds type _TRACKED[k]
 _NSLOTS = len(_TRACKED) * _NC
+_GOAL_SLOT = _NSLOTS  # the goal's slot, after the tracked objects'
+_NUM_SLOTS = _NSLOTS + 1
+_NO_SLOT = _NUM_SLOTS  # cells that are nothing tracked, or occluded
 
 
-def predicates(state: MiniGridState) -> dict:
+def cell_slots(types, colors, visible):
+    """int32[cells]: the slot of each cell (tracked type and colour, the goal, or _NO_SLOT)."""
+    block = jnp.full(types.shape, -1, jnp.int32)
+    for k, t in enumerate(_TRACKED):
+        block = jnp.where(types == t, k, block)
+    slot = jnp.where(block >= 0, block * _NC + colors, jnp.where(types == GOAL, _GOAL_SLOT, _NO_SLOT))
+    return jnp.where(visible, slot, _NO_SLOT)
+
+
+def first_cells_segment(slot):
+    """int32[_NUM_SLOTS]: the first (row-major) cell of each slot, len(slot) where it has none."""
+    n = slot.shape[0]
+    first = jax.ops.segment_min(jnp.arange(n, dtype=jnp.int32), slot, num_segments=_NUM_SLOTS + 1,
+                                indices_are_sorted=False)[:_NUM_SLOTS]
+    return jnp.minimum(first, n)  # segment_min of an empty segment is the dtype's max
+
+
+def first_cells_dense(slot):
+    """`first_cells_segment` as a masked min over [slots, cells]: no scatter."""
+    n = slot.shape[0]
+    hit = slot[None, :] == jnp.arange(_NUM_SLOTS, dtype=jnp.int32)[:, None]
+    return jnp.min(jnp.where(hit, jnp.arange(n, dtype=jnp.int32)[None, :], n), axis=1)
+
+
+def first_cells(slot):
+    return jax.lax.platform_dependent(slot, cpu=first_cells_segment, default=first_cells_dense)
+
+
+def predicates(state: MiniGridState, first_cells_fn=first_cells) -> dict:
+    """`first_cells_fn` is swappable for benchmarks and tests of the two searches."""
     grid = state.grid
     h, w = grid.shape[:2]
     n = h * w
     flat = grid.reshape(n, -1)
     types, colors = flat[:, TYPE].astype(jnp.int32), flat[:, COLOR].astype(jnp.int32)
-    cell_idx = jnp.arange(n, dtype=jnp.int32)
     agent_idx = state.agent_pos[1] * w + state.agent_pos[0]
-    visible = cell_idx != agent_idx  # the agent's cell is occluded
-    block = jnp.full((n,), -1, jnp.int32)
-    for k, t in enumerate(_TRACKED):
-        block = jnp.where(types == t, k, block)
-    slot = jnp.where((block >= 0) & visible, block * _NC + colors, _NSLOTS)
-    first = jax.ops.segment_min(cell_idx, slot, num_segments=_NSLOTS + 1, indices_are_sorted=False)[:_NSLOTS]
-    found = (first >= 0) & (first < n)  # segment_min of an empty segment is the dtype's max
-    first = jnp.where(found, first, 0)
-    pos = jnp.where(found[:, None], jnp.stack([first % w, first // w], axis=-1), -1).reshape(len(_TRACKED), _NC, 2)
-    found = found.reshape(len(_TRACKED), _NC)
-    first = first.reshape(len(_TRACKED), _NC)
+    visible = jnp.arange(n, dtype=jnp.int32) != agent_idx  # the agent's cell is occluded
+    first_all = first_cells_fn(cell_slots(types, colors, visible))
+    found_all = first_all < n
+    first_all = jnp.where(found_all, first_all, 0)
+    pos_all = jnp.where(found_all[:, None], jnp.stack([first_all % w, first_all // w], axis=-1), -1)
+    pos = pos_all[:_NSLOTS].reshape(len(_TRACKED), _NC, 2)
+    found = found_all[:_NSLOTS].reshape(len(_TRACKED), _NC)
+    first = first_all[:_NSLOTS].reshape(len(_TRACKED), _NC)
     door_state = jnp.where(found[1], flat[first[1], STATE].astype(jnp.int32), -1)
     content = flat[first[2], CONTENT_TYPE].astype(jnp.int32)
     box_contains = jnp.where(found[2] & (content != EMPTY), content, -1)
-    goal_idx = jnp.min(jnp.where((types == GOAL) & visible, cell_idx, n))
-    goal_pos = jnp.where(goal_idx < n, jnp.stack([goal_idx % w, goal_idx // w]), -1)
+    goal_pos = pos_all[_GOAL_SLOT]
 
     carrying = state.carrying.astype(jnp.int32)
     holding = carrying[TYPE] != EMPTY

@@ -46,9 +46,11 @@ def test_kernel_table_on_a_host_only_trace_skips_python_frames(tmp_path):
 
 def test_profile_parts_run_and_report(tmp_path):
     profile_env.main(["--env", "doorkey", "--log2", "2", "--steps", "2", "--repeats", "1",
-                      "--parts", "apply_nodrop,observe_bits,mrbt", "--out", str(tmp_path)])
+                      "--parts", "apply_nodrop,observe_bits,observe_fused,predicates_dense,mrbt",
+                      "--out", str(tmp_path)])
     res = json.loads((tmp_path / "profile_env.json").read_text())
-    assert [r["part"] for r in res["parts"]] == ["apply_nodrop", "observe_bits", "mrbt"]
+    assert [r["part"] for r in res["parts"]] == ["apply_nodrop", "observe_bits", "observe_fused",
+                                                 "predicates_dense", "mrbt"]
     for r in res["parts"]:
         assert r["num_envs"] == 4 and r["steps"] == 2 and r["seconds"] > 0
         assert abs(r["steps_per_s"] * r["seconds"] - 8) < 1e-6

@@ -15,6 +15,7 @@ from envs.minigrid.dronesupplier import DroneSupplier
 from envs.minigrid.farama import encode_grid, encode_object, state_from_farama
 from envs.minigrid.farama_dronesupplier import DroneSupplierEnv
 from envs.minigrid.lockedroom import LockedRoom
+from envs.minigrid.predicates import _NO_SLOT, _NUM_SLOTS, first_cells_dense, first_cells_segment, predicates
 
 
 def farama_predicates(u):
@@ -59,8 +60,13 @@ CASES = {
 }
 
 
+# the CPU runs the segment-min search; accelerators run the dense one: both are checked here
+SEARCHES = {"default": None, "segment": first_cells_segment, "dense": first_cells_dense}
+
+
+@pytest.mark.parametrize("search", list(SEARCHES))
 @pytest.mark.parametrize("name", list(CASES))
-def test_predicates_match_farama_objects_along_episodes(name):
+def test_predicates_match_farama_objects_along_episodes(name, search):
     make_env, make_farama = CASES[name]
     env = make_env()
     states, wants = [], []
@@ -81,7 +87,8 @@ def test_predicates_match_farama_objects_along_episodes(name):
             if term or trunc:
                 break
     batch = jax.tree.map(lambda *xs: jnp.stack(xs), *states)
-    got = jax.tree.map(np.asarray, jax.jit(jax.vmap(env.predicates))(batch))
+    fn = env.predicates if SEARCHES[search] is None else (lambda st: predicates(st, SEARCHES[search]))
+    got = jax.tree.map(np.asarray, jax.jit(jax.vmap(fn))(batch))
     schema = env.task_space.schema
     assert set(got) == {p.name for p in schema.predicates}
     for p in schema.predicates:
@@ -100,6 +107,20 @@ def test_predicates_match_farama_objects_along_episodes(name):
         assert len(bad) == 0, f"{p.name} differs at sample {bad[0]}: {g[bad[0]]} vs {want[bad[0]]}"
     # the occluded case was exercised: the agent stood on an open door at some point
     assert on_door > 0 or name == "dronesupplier"  # its doors stand free: nobody walks through
+
+
+def test_first_cell_searches_agree_with_a_loop():
+    rng = np.random.default_rng(0)
+    # few slots per grid, as in the task spaces, and many (duplicates, every slot present)
+    slots = np.concatenate([np.where(rng.random((300, 361)) < 0.03, rng.integers(0, _NUM_SLOTS, (300, 361)), _NO_SLOT),
+                            rng.integers(0, _NUM_SLOTS + 1, (100, 361))]).astype(np.int32)
+    want = np.full((len(slots), _NUM_SLOTS), 361)
+    for i, row in enumerate(slots):
+        for c in range(360, -1, -1):
+            if row[c] < _NUM_SLOTS:
+                want[i, row[c]] = c
+    for fn in (first_cells_segment, first_cells_dense):
+        np.testing.assert_array_equal(np.asarray(jax.jit(jax.vmap(fn))(jnp.asarray(slots))), want)
 
 
 def test_occlusion_on_open_door_and_goal():
