@@ -11,8 +11,8 @@ Each part is a jitted `lax.scan` of `--steps` steps over 2^log2 envs (random act
 - `observe`: the egocentric view only (the agent turns each step so the view changes);
   `observe_bits`: the same view with `visibility_bitwise` (shifts instead of the row table);
   `observe_fused`: the same view without the occlusion's fusion barriers (`materialise=False`);
-- `success`: `fast_success` only; `predicates`: the labeling function only (the backend's
-  first-cell search), `predicates_segment` / `predicates_dense`: with either search forced;
+- `success`: `fast_success` only; `predicates`: the labeling function only (its first-cell
+  search, the segment-min), `predicates_segment` / `predicates_dense`: with either search forced;
 - `reset`: a fresh `env.reset` for every env on every step (the auto-reset's worst case);
 - `raw`: `vmap(env.step)` without reset; `autoreset`: `AutoReset.batch_step` (the bench's `ours`);
 - `mrbt`: the same with `MRBTWrapper(..., "mrbt")` (the bench's `ours+mrbt`).

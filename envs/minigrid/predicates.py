@@ -6,10 +6,10 @@ the goal), which hides it from the egocentric view. If several objects of one ty
 exist, the first in row-major order is reported.
 
 One pass over the grid: every visible key/door/box cell gets a slot id (type, colour), visible
-goal cells one more slot, and a first-cell search finds the first cell of each slot. The search
-has two implementations with the same result, picked per backend: a segment-min (a scatter) on
-the CPU, where the dense alternatives measured slower (docs/performance.md), and a dense masked
-min on accelerators, where the scatter's atomics were the largest part of labelling.
+goal cells one more slot, and a segment-min (a scatter) finds the first cell of each slot. A dense
+masked min with the same result (`first_cells_dense`) is kept for measurement: on the CPU it was
+3x slower (docs/performance.md); on a GPU, where the scatter is the largest kernel of labelling,
+it is not measured yet (`python -m experiments.profile_env --parts predicates_segment,predicates_dense`).
 """
 
 from __future__ import annotations
@@ -53,8 +53,7 @@ def first_cells_dense(slot):
     return jnp.min(jnp.where(hit, jnp.arange(n, dtype=jnp.int32)[None, :], n), axis=1)
 
 
-def first_cells(slot):
-    return jax.lax.platform_dependent(slot, cpu=first_cells_segment, default=first_cells_dense)
+first_cells = first_cells_segment
 
 
 def predicates(state: MiniGridState, first_cells_fn=first_cells) -> dict:

@@ -60,7 +60,7 @@ CASES = {
 }
 
 
-# the CPU runs the segment-min search; accelerators run the dense one: both are checked here
+# the segment-min search is the default; the dense one is its scatter-free alternative
 SEARCHES = {"default": None, "segment": first_cells_segment, "dense": first_cells_dense}
 
 
