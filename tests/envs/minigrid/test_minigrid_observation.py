@@ -44,6 +44,16 @@ def test_visibility_matches_process_vis():
     np.testing.assert_array_equal(np.asarray(unbarriered(jnp.asarray(np.stack(sees)))), got)
 
 
+def test_occlusion_is_materialised_on_accelerators_only():
+    # the GPU path is lowered (not run) here: the two fusion barriers must reach the CUDA
+    # program, and the CPU program must stay without them (docs/performance.md, GPU profile)
+    f = jax.jit(jax.vmap(visibility))
+    x = jnp.ones((4, 7, 7), bool)
+    lowered = {p: f.trace(x).lower(lowering_platforms=(p,)).as_text() for p in ("cpu", "cuda")}
+    assert lowered["cuda"].count("optimization_barrier") == 2
+    assert "optimization_barrier" not in lowered["cpu"]
+
+
 def test_observation_in_random_worlds_all_directions():
     """Random clutter on a 10x10 DoorKey grid, agent anywhere (including next to the border, where
     the view leaves the grid) in every direction, carrying or not."""
