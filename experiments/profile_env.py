@@ -12,7 +12,7 @@ Each part is a jitted `lax.scan` of `--steps` steps over 2^log2 envs (random act
   `observe_bits`: the same view with `visibility_bitwise` (shifts instead of the row table);
   `observe_fused`: the same view without the occlusion's fusion barriers (`materialise=False`);
 - `success`: `fast_success` only; `predicates`: the labeling function only (its first-cell
-  search, the segment-min), `predicates_segment` / `predicates_dense`: with either search forced;
+  search is the segment-min), `predicates_dense`: the same with the dense search;
 - `reset`: a fresh `env.reset` for every env on every step (the auto-reset's worst case);
 - `raw`: `vmap(env.step)` without reset; `autoreset`: `AutoReset.batch_step` (the bench's `ours`);
 - `mrbt`: the same with `MRBTWrapper(..., "mrbt")` (the bench's `ours+mrbt`).
@@ -42,11 +42,11 @@ import envs
 from envs.minigrid.constants import VIEW_SIZE
 from envs.minigrid.core import apply_action, stochastic_drop
 from envs.minigrid.observation import observe, visibility
-from envs.minigrid.predicates import first_cells, first_cells_dense, first_cells_segment, predicates
+from envs.minigrid.predicates import first_cells_dense, first_cells_segment, predicates
 from experiments.bench_env import device_description, spread_step_counts
 
 PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "observe_fused", "success", "predicates",
-         "predicates_segment", "predicates_dense", "reset", "raw", "autoreset", "mrbt")
+         "predicates_dense", "reset", "raw", "autoreset", "mrbt")
 
 
 def visibility_bitwise(see_through):
@@ -125,8 +125,7 @@ def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
         elif part.startswith("predicates"):
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4,
                                     agent_pos=states.agent_pos.at[:, 0].set(1 + (states.agent_pos[:, 0] % 3)))
-            search = {"predicates": first_cells, "predicates_segment": first_cells_segment,
-                      "predicates_dense": first_cells_dense}[part]
+            search = first_cells_dense if part == "predicates_dense" else first_cells_segment
             acc = _leaf_sum(jax.vmap(lambda st: predicates(st, search))(states))
         elif part == "reset":
             obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)

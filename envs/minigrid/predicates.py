@@ -9,7 +9,7 @@ One pass over the grid: every visible key/door/box cell gets a slot id (type, co
 goal cells one more slot, and a segment-min (a scatter) finds the first cell of each slot. A dense
 masked min with the same result (`first_cells_dense`) is kept for measurement: on the CPU it was
 3x slower (docs/performance.md); on a GPU, where the scatter is the largest kernel of labelling,
-it is not measured yet (`python -m experiments.profile_env --parts predicates_segment,predicates_dense`).
+it is not measured yet (`python -m experiments.profile_env --parts predicates,predicates_dense`).
 """
 
 from __future__ import annotations
@@ -53,10 +53,7 @@ def first_cells_dense(slot):
     return jnp.min(jnp.where(hit, jnp.arange(n, dtype=jnp.int32)[None, :], n), axis=1)
 
 
-first_cells = first_cells_segment
-
-
-def predicates(state: MiniGridState, first_cells_fn=first_cells) -> dict:
+def predicates(state: MiniGridState, first_cells_fn=first_cells_segment) -> dict:
     """`first_cells_fn` is swappable for benchmarks and tests of the two searches."""
     grid = state.grid
     h, w = grid.shape[:2]

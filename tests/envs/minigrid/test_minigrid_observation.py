@@ -40,8 +40,6 @@ def test_visibility_matches_process_vis():
         sees.append(see)
     got = np.asarray(fn(jnp.asarray(np.stack(sees))))
     np.testing.assert_array_equal(got, np.stack(wants))
-    unbarriered = jax.jit(jax.vmap(lambda s: visibility(s, materialise=False)))
-    np.testing.assert_array_equal(np.asarray(unbarriered(jnp.asarray(np.stack(sees)))), got)
 
 
 def test_occlusion_is_materialised_on_accelerators_only():

@@ -60,8 +60,8 @@ CASES = {
 }
 
 
-# the segment-min search is the default; the dense one is its scatter-free alternative
-SEARCHES = {"default": None, "segment": first_cells_segment, "dense": first_cells_dense}
+# the segment-min search is the default (env.predicates); the dense one its scatter-free alternative
+SEARCHES = {"segment": None, "dense": first_cells_dense}
 
 
 @pytest.mark.parametrize("search", list(SEARCHES))
