@@ -5,7 +5,7 @@
         [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432]
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [z3_steps=1000] [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
-        [train_budget_s=0]
+        [train_budget_s=0] [train_trace=0]
     python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png from it
 
 Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside lax.scan):
@@ -27,6 +27,8 @@ first call); XLA's memory analysis of each program and, where the backend report
 device's peak bytes in use so far. budget_s > 0 stops starting new JAX measurements once that
 many seconds have passed (the rest is listed as skipped); train_budget_s likewise for training;
 order=desc measures the largest batch first, so a budget cut drops the smallest sizes.
+train_trace=1 runs each training size once more under `jax.profiler`: its device time by kernel
+(`us_per_step` there is per update) goes into the row and `out/trace-ppo-2e<log2>/kernels.json`.
 Writes bench.json, bench.md and (with matplotlib) bench.png into `out`.
 """
 
@@ -54,7 +56,7 @@ OPTS = {
     "vector_workers": "auto",
     "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
-    "plot": "",
+    "train_trace": "0", "plot": "",
 }
 
 
@@ -83,9 +85,9 @@ def parse_opts(argv):
         if bad:
             raise BenchError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "repeats", "python_steps",
-              "z3_steps", "vector_steps", "train_updates"):
+              "z3_steps", "vector_steps", "train_updates", "train_trace"):
         try:
-            if int(opts[k]) < (0 if k == "min_log2" else 1):
+            if int(opts[k]) < (0 if k in ("min_log2", "train_trace") else 1):
                 raise ValueError
         except ValueError:
             raise BenchError(f"{k} must be a positive int, got {opts[k]!r}") from None
@@ -426,6 +428,9 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             run_s = time.perf_counter() - t0
             episodes = int(metrics["episodes"].sum())
             success = int(metrics["successes"].sum())
+            kernels = None
+            if int(opts["train_trace"]):
+                kernels, rs = trace_train_call(compiled, rs, params, Path(opts["out"]) / f"trace-ppo-2e{log2}", updates)
             del rs
         except Exception as e:  # noqa: BLE001 - keep what was measured
             oom = _is_oom(e)
@@ -443,12 +448,36 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
                "init_compile_s": init_compile_s, "first_call_s": first_s, "run_s": run_s,
                "steps_per_s": steps / run_s, "episodes_in_timed_call": episodes, "successes_in_timed_call": success,
                "program_bytes": program_bytes(compiled), "device_peak_bytes": device_peak_bytes(), "spec": where}
+        if kernels is not None:
+            row["kernels"] = kernels
         rows.append(row)
         checkpoint(rows)
         log(f"  ppo+mrbt {task} envs=2^{log2:<2d} {row['steps_per_s']:11.4g} env steps/s  compile {compile_s:6.2f} s"
             f"  run {run_s:.2f} s ({updates} updates)")
         gc.collect()
     return rows, [], {"preset": "fast (num_envs, minibatch_size = 1/4 of a rollout, window overridden)"}
+
+
+def trace_train_call(compiled, rs, params, out: Path, updates: int):
+    """One more call of the compiled PPO run under `jax.profiler`: device time summed by kernel
+    name (top 25, per update), and the optimised HLO beside it to look fusions up."""
+    import gzip
+
+    import jax
+
+    from experiments.profile_env import kernel_table
+
+    with jax.profiler.trace(str(out), create_perfetto_trace=True):
+        rs, metrics = compiled(rs, params)
+        jax.block_until_ready((rs, metrics))
+    traces = sorted(out.rglob("perfetto_trace.json.gz"))
+    if not traces:
+        return {"error": f"no perfetto_trace.json.gz under {out}"}, rs
+    table = kernel_table(traces[-1], updates, top=25)
+    with gzip.open(out / "hlo.txt.gz", "wt") as f:
+        f.write(compiled.as_text())
+    (out / "kernels.json").write_text(json.dumps(table, indent=1))
+    return {k: table[k] for k in ("device_busy_us", "events", "events_per_step")} | {"top": table["top"][:12]}, rs
 
 
 # -- reports ------------------------------------------------------------------------------------
