@@ -7,9 +7,8 @@ exist, the first in row-major order is reported.
 
 One pass over the grid: every visible key/door/box cell gets a slot id (type, colour), visible
 goal cells one more slot, and a segment-min (a scatter) finds the first cell of each slot. A dense
-masked min with the same result (`first_cells_dense`) is kept for measurement: on the CPU it was
-3x slower (docs/performance.md); on a GPU, where the scatter is the largest kernel of labelling,
-it is not measured yet (`python -m experiments.profile_env --parts predicates,predicates_dense`).
+masked min with the same result (`first_cells_dense`) is kept for measurement: it was slower on
+both machines (CPU 3x; H200 2.5x: 6.68 against 2.63 ns per env-step at 2^16, docs/performance.md).
 """
 
 from __future__ import annotations
@@ -39,10 +38,15 @@ def cell_slots(types, colors, visible):
 
 
 def first_cells_segment(slot):
-    """int32[_NUM_SLOTS]: the first (row-major) cell of each slot, len(slot) where it has none."""
+    """int32[_NUM_SLOTS]: the first (row-major) cell of each slot, len(slot) where it has none.
+
+    _NO_SLOT lies outside the segment range, so those cells (walls, floor: nearly all of them)
+    are dropped by the scatter's bounds check instead of all updating one extra segment: on a GPU
+    that segment was one address per env taking ~340 atomic min updates per step, the largest
+    kernel of an MRBT step (docs/performance.md)."""
     n = slot.shape[0]
-    first = jax.ops.segment_min(jnp.arange(n, dtype=jnp.int32), slot, num_segments=_NUM_SLOTS + 1,
-                                indices_are_sorted=False)[:_NUM_SLOTS]
+    first = jax.ops.segment_min(jnp.arange(n, dtype=jnp.int32), slot, num_segments=_NUM_SLOTS,
+                                indices_are_sorted=False, mode=jax.lax.GatherScatterMode.FILL_OR_DROP)
     return jnp.minimum(first, n)  # segment_min of an empty segment is the dtype's max
 
 
