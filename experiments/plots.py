@@ -7,7 +7,8 @@ ended episode are skipped per seed, and `smooth` averages that many windows (poo
 the curve reads like the paper's figures. A pooled point needs at least `min_episodes` ended
 episodes (default: the run's envs per seed, from config.yaml): with many envs a window spans few
 steps per env, episodes that all began together time out together, and a pool that misses
-those bursts would count only the early, successful ends.
+those bursts would count only the early, successful ends. Where `smooth` windows hold fewer, the
+pool reaches further back until it holds them (`pooled_rates`).
 """
 
 from __future__ import annotations
@@ -39,13 +40,27 @@ def load_curves(csv_path: Path, smooth: int = 10, min_episodes: int = 1):
         for s in sorted(seeds):
             ep = np.array([seeds[s][w][1] for w in windows], float)
             su = np.array([seeds[s][w][2] for w in windows], float)
-            k = max(1, smooth)
-            ep_s = np.convolve(ep, np.ones(k), "full")[: len(ep)]
-            su_s = np.convolve(su, np.ones(k), "full")[: len(su)]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                rates.append(np.where(ep_s >= max(1, min_episodes), su_s / ep_s, np.nan))
+            rates.append(pooled_rates(ep, su, smooth, min_episodes))
         curves[ablation] = (steps, np.array(rates))
     return curves
+
+
+def pooled_rates(episodes, successes, smooth: int = 10, min_episodes: int = 1):
+    """Success rate at each window, pooled over the shortest run of windows ending there that
+    spans at least `smooth` windows and holds at least `min_episodes` ended episodes (NaN where
+    even all windows so far hold fewer). With few envs this is the plain `smooth`-window pool;
+    with many (a window of 2048 steps is then a step or two per env) the pool widens until it
+    holds about one episode per env, so it always contains the time-out bursts."""
+    need = max(1, min_episodes)
+    c_ep = np.concatenate([[0.0], np.cumsum(episodes)])
+    c_su = np.concatenate([[0.0], np.cumsum(successes)])
+    end = np.arange(1, len(c_ep))
+    # latest start j with c_ep[end] - c_ep[j] >= need (c_ep is non-decreasing), at most end - smooth
+    j = np.searchsorted(c_ep, c_ep[end] - need, side="right") - 1
+    start = np.clip(np.minimum(j, end - max(1, smooth)), 0, None)
+    ep_p, su_p = c_ep[end] - c_ep[start], c_su[end] - c_su[start]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(ep_p >= need, su_p / ep_p, np.nan)
 
 
 def first_reach(csv_path: Path, threshold: float = 0.8, smooth: int = 10, min_episodes: int = 1) -> dict:
