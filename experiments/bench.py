@@ -5,7 +5,7 @@
         [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432]
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [z3_steps=1000] [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
-        [train_budget_s=0] [train_trace=0]
+        [train_budget_s=0] [train_trace=0] [train_dtypes=float32]
     python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png from it
 
 Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside lax.scan):
@@ -28,7 +28,8 @@ device's peak bytes in use so far. budget_s > 0 stops starting new JAX measureme
 many seconds have passed (the rest is listed as skipped); train_budget_s likewise for training;
 order=desc measures the largest batch first, so a budget cut drops the smallest sizes.
 train_trace=1 runs each training size once more under `jax.profiler`: its device time by kernel
-(`us_per_step` there is per update) goes into the row and `out/trace-ppo-2e<log2>/kernels.json`.
+(`us_per_step` there is per update) goes into the row and `out/trace-ppo-2e<log2>-<dtype>/kernels.json`.
+train_dtypes=float32,bfloat16 measures each size with each network computation dtype.
 Writes bench.json, bench.md and (with matplotlib) bench.png into `out`.
 """
 
@@ -56,7 +57,7 @@ OPTS = {
     "vector_workers": "auto",
     "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
-    "train_trace": "0", "plot": "",
+    "train_trace": "0", "train_dtypes": "float32", "plot": "",
 }
 
 
@@ -97,6 +98,11 @@ def parse_opts(argv):
                 raise ValueError
         except ValueError:
             raise BenchError(f"{k} must be a comma list of ints >= 0, got {opts[k]!r}") from None
+    from mrbt_jax.networks import COMPUTE_DTYPES
+
+    bad = [x for x in _list(opts["train_dtypes"]) if x not in COMPUTE_DTYPES]
+    if bad or not _list(opts["train_dtypes"]):
+        raise BenchError(f"train_dtypes: unknown {bad}; valid: {', '.join(COMPUTE_DTYPES)}")
     for k in ("budget_s", "train_budget_s"):
         try:
             float(opts[k])
@@ -395,9 +401,11 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
     updates = int(opts["train_updates"])
     clock = Clock(opts["train_budget_s"])
     rows = []
-    for log2 in ordered({int(x) for x in _list(opts["train_log2s"])}, opts):
+    sizes = [(log2, dt) for log2 in ordered({int(x) for x in _list(opts["train_log2s"])}, opts)
+             for dt in _list(opts["train_dtypes"])]
+    for log2, dtype in sizes:
         n = 2**log2
-        base = {"suite": "train", "workload": "ppo+mrbt", "task": task, "envs": n}
+        base = {"suite": "train", "workload": "ppo+mrbt", "task": task, "envs": n, "compute_dtype": dtype}
         if clock.over():
             rows.append({**base, "status": "skipped", "why": f"train_budget_s={opts['train_budget_s']} used up"})
             continue
@@ -406,7 +414,7 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
         fast = ppo.PRESETS["fast"]
         minibatches = fast["num_envs"] * fast["num_steps"] // fast["minibatch_size"]  # 4, as the preset
         cfg = ppo.make_config("fast", total_steps=per_update * updates, num_envs=n,
-                              minibatch_size=per_update // minibatches, window=per_update)
+                              minibatch_size=per_update // minibatches, window=per_update, compute_dtype=dtype)
         try:
             trainer = ppo.make_trainer(cfg, env)
             key = jax.random.PRNGKey(0)
@@ -430,7 +438,8 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             success = int(metrics["successes"].sum())
             kernels = None
             if int(opts["train_trace"]):
-                kernels, rs = trace_train_call(compiled, rs, params, Path(opts["out"]) / f"trace-ppo-2e{log2}", updates)
+                kernels, rs = trace_train_call(compiled, rs, params, Path(opts["out"]) / f"trace-ppo-2e{log2}-{dtype}",
+                                               updates)
             del rs
         except Exception as e:  # noqa: BLE001 - keep what was measured
             oom = _is_oom(e)
@@ -452,8 +461,8 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             row["kernels"] = kernels
         rows.append(row)
         checkpoint(rows)
-        log(f"  ppo+mrbt {task} envs=2^{log2:<2d} {row['steps_per_s']:11.4g} env steps/s  compile {compile_s:6.2f} s"
-            f"  run {run_s:.2f} s ({updates} updates)")
+        log(f"  ppo+mrbt {task} envs=2^{log2:<2d} {dtype:8s} {row['steps_per_s']:11.4g} env steps/s"
+            f"  compile {compile_s:6.2f} s  run {run_s:.2f} s ({updates} updates)")
         gc.collect()
     return rows, [], {"preset": "fast (num_envs, minibatch_size = 1/4 of a rollout, window overridden)"}
 
@@ -575,14 +584,15 @@ def render_markdown(result) -> str:
     tr = [r for r in rows if r["suite"] == "train"]
     if tr:
         md += ["## Full PPO training with MRBT", "",
-               "| task | envs | updates/call | env steps/s | compile (s) | run (s) | program MiB |",
-               "|---|---:|---:|---:|---:|---:|---:|"]
+               "| task | envs | network dtype | updates/call | env steps/s | compile (s) | run (s) | program MiB |",
+               "|---|---:|---|---:|---:|---:|---:|---:|"]
         for r in tr:
+            dt = r.get("compute_dtype", "float32")  # JSONs from before the option
             if r["status"] != "ok":
-                md.append(f"| {r['task']} | {r['envs']} | | {r['status']} | | | |")
+                md.append(f"| {r['task']} | {r['envs']} | {dt} | | {r['status']} | | | |")
                 continue
             tot = _program_total(r.get("program_bytes"))
-            md.append(f"| {r['task']} | {r['envs']} | {r['updates']} | {_fmt(r['steps_per_s'])} | "
+            md.append(f"| {r['task']} | {r['envs']} | {dt} | {r['updates']} | {_fmt(r['steps_per_s'])} | "
                       f"{r['compile_s']:.1f} | {r['run_s']:.2f} | {_mib(tot)} |")
         md.append("")
     if result.get("notes"):

@@ -55,12 +55,13 @@ class _Head(nn.Module):
     hidden: int
     out: int
     out_scale: float
+    dtype: jnp.dtype = jnp.float32
 
     @nn.compact
     def __call__(self, x):
         for _ in range(2):
-            x = nn.tanh(nn.Dense(self.hidden, kernel_init=orthogonal(np.sqrt(2)))(x))
-        return nn.Dense(self.out, kernel_init=orthogonal(self.out_scale))(x)
+            x = nn.tanh(nn.Dense(self.hidden, kernel_init=orthogonal(np.sqrt(2)), dtype=self.dtype)(x))
+        return nn.Dense(self.out, kernel_init=orthogonal(self.out_scale), dtype=self.dtype)(x).astype(jnp.float32)
 
 
 class _MissionEmbedding(nn.Module):
@@ -69,11 +70,12 @@ class _MissionEmbedding(nn.Module):
 
     vocab: int
     features: int = 8
+    dtype: jnp.dtype = jnp.float32
 
     @nn.compact
     def __call__(self, tokens):
-        one_hot = jax.nn.one_hot(tokens, self.vocab, dtype=jnp.float32)
-        emb = nn.Dense(self.features, use_bias=False)(one_hot)
+        one_hot = jax.nn.one_hot(tokens, self.vocab, dtype=self.dtype)
+        emb = nn.Dense(self.features, use_bias=False, dtype=self.dtype)(one_hot)
         return emb.reshape(*tokens.shape[:-1], -1)
 
 
@@ -85,33 +87,38 @@ class Conv2x2(nn.Module):
     XLA:CPU runs ~10x slower; a batched matmul stays fast on every backend."""
 
     features: int
+    dtype: jnp.dtype = jnp.float32
 
     @nn.compact
     def __call__(self, x):
         patches = jnp.concatenate([x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]],
                                   axis=-1)
-        return nn.Dense(self.features)(patches)
+        return nn.Dense(self.features, dtype=self.dtype)(patches)
 
 
 class MiniGridActorCritic(nn.Module):
+    """`dtype`: the computation's dtype (parameters stay float32, outputs are float32). bfloat16
+    halves the activation traffic that bounds the PPO update on a GPU (docs/performance.md)."""
+
     num_actions: int
     mission_vocab: int = DEFAULT_MISSION_VOCAB
     hidden: int = 64
+    dtype: jnp.dtype = jnp.float32
 
     @nn.compact
     def __call__(self, obs: Mapping[str, jax.Array]):
-        img = obs["image"].astype(jnp.float32)
+        img = obs["image"].astype(self.dtype)
         x = img
         for ch in (16, 32, 64):
-            x = nn.relu(Conv2x2(ch)(x))
+            x = nn.relu(Conv2x2(ch, self.dtype)(x))
         feats = [x.reshape(*img.shape[:-3], -1)]
         if "mission" in obs:
-            feats.append(_MissionEmbedding(self.mission_vocab)(obs["mission"]))
+            feats.append(_MissionEmbedding(self.mission_vocab, dtype=self.dtype)(obs["mission"]))
         if "direction" in obs:
-            feats.append(jax.nn.one_hot(obs["direction"], 4, dtype=jnp.float32))
+            feats.append(jax.nn.one_hot(obs["direction"], 4, dtype=self.dtype))
         h = jnp.concatenate(feats, axis=-1)
-        logits = _Head(self.hidden, self.num_actions, 0.01, name="actor")(h)
-        value = _Head(self.hidden, 1, 1.0, name="critic")(h)[..., 0]
+        logits = _Head(self.hidden, self.num_actions, 0.01, self.dtype, name="actor")(h)
+        value = _Head(self.hidden, 1, 1.0, self.dtype, name="critic")(h)[..., 0]
         return logits, value
 
 
@@ -121,25 +128,33 @@ class MLPActorCritic(nn.Module):
     num_actions: int
     mission_vocab: int = DEFAULT_MISSION_VOCAB
     hidden: int = 128
+    dtype: jnp.dtype = jnp.float32
 
     @nn.compact
     def __call__(self, obs: Mapping[str, jax.Array]):
-        feats = [obs["state"].astype(jnp.float32)]
+        feats = [obs["state"].astype(self.dtype)]
         if "mission" in obs:
-            feats.append(_MissionEmbedding(self.mission_vocab)(obs["mission"]))
+            feats.append(_MissionEmbedding(self.mission_vocab, dtype=self.dtype)(obs["mission"]))
         h = jnp.concatenate(feats, axis=-1)
-        logits = _Head(self.hidden, self.num_actions, 0.01, name="actor")(h)
-        value = _Head(self.hidden, 1, 1.0, name="critic")(h)[..., 0]
+        logits = _Head(self.hidden, self.num_actions, 0.01, self.dtype, name="actor")(h)
+        value = _Head(self.hidden, 1, 1.0, self.dtype, name="critic")(h)[..., 0]
         return logits, value
 
 
+#: computation dtypes a network may run in (`PPOConfig.compute_dtype`)
+COMPUTE_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
+
+
 def network_for(obs_example: Mapping[str, jax.Array], num_actions: int,
-                mission_vocab: int = DEFAULT_MISSION_VOCAB) -> nn.Module:
+                mission_vocab: int = DEFAULT_MISSION_VOCAB, compute_dtype: str = "float32") -> nn.Module:
     """The paper's network for an observation layout: "image" -> CNN, "state" -> MLP."""
+    if compute_dtype not in COMPUTE_DTYPES:
+        raise ValueError(f"compute_dtype {compute_dtype!r}; valid: {', '.join(COMPUTE_DTYPES)}")
+    dtype = COMPUTE_DTYPES[compute_dtype]
     if "image" in obs_example:
-        return MiniGridActorCritic(num_actions, mission_vocab)
+        return MiniGridActorCritic(num_actions, mission_vocab, dtype=dtype)
     if "state" in obs_example:
-        return MLPActorCritic(num_actions, mission_vocab)
+        return MLPActorCritic(num_actions, mission_vocab, dtype=dtype)
     raise ValueError(f"no network for observation keys {sorted(obs_example)}: expected 'image' (MiniGrid) "
                      f"or 'state' (Fetch / flat vector)")
 

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from mrbt_jax.networks import DEFAULT_MISSION_VOCAB, network_for, policy_inputs
+from mrbt_jax.networks import COMPUTE_DTYPES, DEFAULT_MISSION_VOCAB, network_for, policy_inputs
 from mrbt_jax.sharding import data_size, env_constraint
 from mrbt_jax.wrappers import AutoReset, batch_step_of
 
@@ -56,6 +56,7 @@ class PPOConfig:
     anneal_lr: bool = False
     window: int = 2048  # env steps per success-rate window (REFERENCE.md)
     mission_vocab: int = DEFAULT_MISSION_VOCAB
+    compute_dtype: str = "float32"  # the network's computation: float32 or bfloat16 (parameters stay float32)
 
     @property
     def steps_per_update(self) -> int:
@@ -79,9 +80,11 @@ class PPOConfig:
             v, kind = getattr(self, f.name), str(f.type)  # annotations are strings here
             ok = (isinstance(v, bool) if kind == "bool" else
                   isinstance(v, int) and not isinstance(v, bool) if kind == "int" else
+                  v in COMPUTE_DTYPES if kind == "str" else
                   isinstance(v, (int, float)) and not isinstance(v, bool))
             if not ok:
-                wanted = {"bool": "true or false", "int": "an int"}.get(kind, "a number")
+                wanted = {"bool": "true or false", "int": "an int",
+                          "str": "one of " + ", ".join(COMPUTE_DTYPES)}.get(kind, "a number")
                 errs.append(f"{f.name} must be {wanted} (got {v!r})")
         if errs:
             raise ValueError("invalid PPO config: " + "; ".join(errs))
@@ -280,7 +283,7 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
 
     # the network is chosen from the observation layout of one reset
     obs_shape = jax.eval_shape(lambda k: env.reset(k, env.default_params)[0], jax.random.key(0))
-    network = network_for(obs_shape, A, config.mission_vocab)
+    network = network_for(obs_shape, A, config.mission_vocab, config.compute_dtype)
 
     def init(key, env_params=None):
         env_params = env.default_params if env_params is None else env_params

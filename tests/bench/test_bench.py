@@ -29,6 +29,8 @@ def test_options_are_validated():
         bench.parse_opts(["max_log=3"])
     with pytest.raises(SystemExit, match="unknown"):
         bench.parse_opts(["workloads=ours,gymnax"])
+    with pytest.raises(SystemExit, match="train_dtypes: unknown"):
+        bench.parse_opts(["train_dtypes=float32,float16"])
     with pytest.raises(SystemExit, match="train_trace must be"):
         bench.parse_opts(["train_trace=yes"])
     with pytest.raises(SystemExit, match="log2s must be a comma list of ints"):
@@ -77,15 +79,18 @@ def test_env_suite_paper_stack_and_peers(tmp_path):
 def test_train_suite(tmp_path):
     out = tmp_path / "t"
     bench.main(["suite=train", "device=cpu", f"out={out}", "train_log2s=4", "train_updates=1",
-                "train_trace=1"], log=lambda *_: None)
+                "train_trace=1", "train_dtypes=float32,bfloat16"], log=lambda *_: None)
     result, md = _load(out)
-    (row,) = result["rows"]
+    row, row16 = result["rows"]
+    assert [row["compute_dtype"], row16["compute_dtype"]] == ["float32", "bfloat16"]
+    assert row16["status"] == "ok" and row16["steps"] == 16 * 64
+    assert "| lockedroom | 16 | bfloat16 | 1 |" in md
     assert row["status"] == "ok" and row["steps"] == 16 * 64
     assert row["steps_per_s"] == pytest.approx(row["steps"] / row["run_s"])
     # the traced call's kernel table: device time summed by name, also written beside the trace
     kernels = row["kernels"]
     assert kernels["device_busy_us"] > 0 and kernels["top"]
     assert sum(k["us"] for k in kernels["top"]) <= kernels["device_busy_us"] * (1 + 1e-9)
-    written = json.loads((out / "trace-ppo-2e4" / "kernels.json").read_text())
+    written = json.loads((out / "trace-ppo-2e4-float32" / "kernels.json").read_text())
     assert written["device_busy_us"] == pytest.approx(kernels["device_busy_us"])
     assert "Full PPO training with MRBT" in md
