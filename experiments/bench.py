@@ -88,10 +88,10 @@ def parse_opts(argv):
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "repeats", "python_steps",
               "z3_steps", "vector_steps", "train_updates", "train_trace"):
         try:
-            if int(opts[k]) < (0 if k in ("min_log2", "train_trace") else 1):
+            if int(opts[k]) < (lo := 0 if k in ("min_log2", "train_trace") else 1):
                 raise ValueError
         except ValueError:
-            raise BenchError(f"{k} must be a positive int, got {opts[k]!r}") from None
+            raise BenchError(f"{k} must be an int >= {lo}, got {opts[k]!r}") from None
     for k in ("log2s", "train_log2s"):
         try:
             if any(int(x) < 0 for x in _list(opts[k])):
@@ -469,22 +469,15 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
 
 def trace_train_call(compiled, rs, params, out: Path, updates: int):
     """One more call of the compiled PPO run under `jax.profiler`: device time summed by kernel
-    name (top 25, per update), and the optimised HLO beside it to look fusions up."""
-    import gzip
-
+    name (top 25, per update) into `out/kernels.json`, the optimised HLO beside it."""
     import jax
 
-    from experiments.profile_env import kernel_table
+    from experiments.profile_env import trace_kernels
 
-    with jax.profiler.trace(str(out), create_perfetto_trace=True):
-        rs, metrics = compiled(rs, params)
-        jax.block_until_ready((rs, metrics))
-    traces = sorted(out.rglob("perfetto_trace.json.gz"))
-    if not traces:
-        return {"error": f"no perfetto_trace.json.gz under {out}"}, rs
-    table = kernel_table(traces[-1], updates, top=25)
-    with gzip.open(out / "hlo.txt.gz", "wt") as f:
-        f.write(compiled.as_text())
+    table, rs = trace_kernels(lambda: jax.block_until_ready(compiled(rs, params))[0], compiled, out,
+                              out / "hlo.txt.gz", updates, top=25)
+    if "error" in table:
+        return table, rs
     (out / "kernels.json").write_text(json.dumps(table, indent=1))
     return {k: table[k] for k in ("device_busy_us", "events", "events_per_step")} | {"top": table["top"][:12]}, rs
 

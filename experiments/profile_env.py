@@ -190,17 +190,24 @@ def kernel_table(trace_path: Path, steps: int, top: int = 40) -> dict:
                      "count": count[k], "us_per_step": total[k] / max(1, steps)} for k in rows[:top]]}
 
 
-def trace_part(compiled, args, part, steps, out: Path) -> dict:
-    log_dir = out / f"trace-{part}"
+def trace_kernels(call, compiled, log_dir: Path, hlo_path: Path, steps: int, top: int = 40):
+    """Run `call()` (which must wait for its results) under `jax.profiler`, sum its device events
+    by kernel name (`kernel_table`) and write `compiled`'s optimised HLO to `hlo_path`.
+    Returns (table, what `call` returned)."""
     with jax.profiler.trace(str(log_dir), create_perfetto_trace=True):
-        compiled(jax.random.key(99), *args).block_until_ready()
+        result = call()
     traces = sorted(log_dir.rglob("perfetto_trace.json.gz"))
     if not traces:
-        return {"error": f"no perfetto_trace.json.gz under {log_dir}"}
-    table = kernel_table(traces[-1], steps)
-    with gzip.open(out / f"hlo-{part}.txt.gz", "wt") as f:
+        return {"error": f"no perfetto_trace.json.gz under {log_dir}"}, result
+    table = kernel_table(traces[-1], steps, top)
+    with gzip.open(hlo_path, "wt") as f:
         f.write(compiled.as_text())
-    return table
+    return table, result
+
+
+def trace_part(compiled, args, part, steps, out: Path) -> dict:
+    return trace_kernels(lambda: compiled(jax.random.key(99), *args).block_until_ready(), compiled,
+                         out / f"trace-{part}", out / f"hlo-{part}.txt.gz", steps)[0]
 
 
 def to_markdown(res) -> str:

@@ -80,11 +80,10 @@ class PPOConfig:
             v, kind = getattr(self, f.name), str(f.type)  # annotations are strings here
             ok = (isinstance(v, bool) if kind == "bool" else
                   isinstance(v, int) and not isinstance(v, bool) if kind == "int" else
-                  v in COMPUTE_DTYPES if kind == "str" else
+                  isinstance(v, str) if kind == "str" else
                   isinstance(v, (int, float)) and not isinstance(v, bool))
             if not ok:
-                wanted = {"bool": "true or false", "int": "an int",
-                          "str": "one of " + ", ".join(COMPUTE_DTYPES)}.get(kind, "a number")
+                wanted = {"bool": "true or false", "int": "an int", "str": "a string"}.get(kind, "a number")
                 errs.append(f"{f.name} must be {wanted} (got {v!r})")
         if errs:
             raise ValueError("invalid PPO config: " + "; ".join(errs))
@@ -98,6 +97,8 @@ class PPOConfig:
         for name in ("gamma", "gae_lambda"):
             if not 0 <= getattr(self, name) <= 1:
                 errs.append(f"{name} must be in [0, 1] (got {getattr(self, name)})")
+        if self.compute_dtype not in COMPUTE_DTYPES:
+            errs.append(f"compute_dtype must be one of {', '.join(COMPUTE_DTYPES)} (got {self.compute_dtype!r})")
         if not errs:
             if self.steps_per_update % self.minibatch_size:
                 errs.append(f"num_envs*num_steps = {self.steps_per_update} is not a multiple of "

@@ -19,17 +19,9 @@ def _minigrid_obs(b=64, seed=0):
 
 
 def _dot_dtypes(fn, *args):
-    jaxpr = jax.make_jaxpr(fn)(*args)
-    out = set()
-
-    def walk(jp):
-        for eqn in jp.eqns:
-            if eqn.primitive.name == "dot_general":
-                out.add(tuple(str(v.aval.dtype) for v in eqn.invars))
-            for sub in jax.core.subjaxprs(eqn) if hasattr(jax.core, "subjaxprs") else ():
-                walk(sub)
-    walk(jaxpr.jaxpr)
-    return out
+    """Operand dtypes of the top-level dot_generals (an empty set fails the asserts below)."""
+    return {tuple(str(v.aval.dtype) for v in eqn.invars)
+            for eqn in jax.make_jaxpr(fn)(*args).jaxpr.eqns if eqn.primitive.name == "dot_general"}
 
 
 @pytest.mark.parametrize("make_net,obs", [
@@ -58,6 +50,8 @@ def test_bfloat16_network_uses_the_same_parameters_and_stays_close(make_net, obs
 def test_compute_dtype_is_validated():
     with pytest.raises(ValueError, match="compute_dtype must be one of float32, bfloat16"):
         ppo.make_config("fast", compute_dtype="float16")
+    with pytest.raises(ValueError, match="compute_dtype must be a string"):
+        ppo.make_config("fast", compute_dtype=16)
     with pytest.raises(ValueError, match="compute_dtype 'int8'"):
         network_for(_minigrid_obs(), 7, compute_dtype="int8")
 
