@@ -22,7 +22,7 @@ import jax
 import numpy as np
 
 
-def bench_mjx(name: str, n: int, steps: int, repeats: int) -> dict:
+def bench_mjx(name: str, n: int, steps: int, repeats: int, trace: str | None = None) -> dict:
     from envs.fetch.env import FetchEnv
 
     env = FetchEnv(name)
@@ -54,10 +54,22 @@ def bench_mjx(name: str, n: int, steps: int, repeats: int) -> dict:
         jax.block_until_ready(r)
         times.append(time.perf_counter() - t0)
     best = min(times)
-    return {"engine": "mjx", "task_space": name, "num_envs": n, "steps": steps, "seconds": best,
-            "env_steps_per_s": n * steps / best, "physics_steps_per_s": 20 * n * steps / best,
-            "first_call_s_incl_compile": compile_s, "device": str(jax.devices()[0]),
-            "device_kind": jax.devices()[0].device_kind}
+    rec = {"engine": "mjx", "task_space": name, "num_envs": n, "steps": steps, "seconds": best,
+           "env_steps_per_s": n * steps / best, "physics_steps_per_s": 20 * n * steps / best,
+           "first_call_s_incl_compile": compile_s, "device": str(jax.devices()[0]),
+           "device_kind": jax.devices()[0].device_kind,
+           "xla_flags": os.environ.get("XLA_FLAGS", "")}
+    if trace:  # device kernels of one more rollout, summed by name (where the step's time goes)
+        from pathlib import Path
+
+        from experiments.profile_env import trace_kernels
+
+        out = Path(trace) / f"{name}-{n}"
+        compiled = rollout.lower(key, state).compile()
+        rec["kernels"], _ = trace_kernels(lambda: jax.block_until_ready(compiled(key, state)), compiled,
+                                          out / "trace", out / "hlo.txt.gz", steps * 20)
+        rec["kernels"]["per"] = "physics substep"
+    return rec
 
 
 def bench_c(name: str, n: int, steps: int, repeats: int) -> dict:
@@ -102,17 +114,23 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=100, help="actions per timed rollout")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=None, help="JSON output path (default: print only)")
+    ap.add_argument("--trace", default=None, metavar="DIR",
+                    help="mjx: also profile one rollout per size and add its kernel table (per physics substep)")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.envs.split(",") if s]
     if not sizes or min(sizes) < 1:
         ap.error("--envs needs positive integers")
-    fn = bench_mjx if args.engine == "mjx" else bench_c
+    if args.trace and args.engine != "mjx":
+        ap.error("--trace is for --engine mjx")
     records = []
     for n in sizes:
-        rec = fn(args.task_space, n, args.steps, args.repeats)
+        if args.engine == "mjx":
+            rec = bench_mjx(args.task_space, n, args.steps, args.repeats, args.trace)
+        else:
+            rec = bench_c(args.task_space, n, args.steps, args.repeats)
         rec.update(jax_version=jax.__version__, python=platform.python_version())
         records.append(rec)
-        print(json.dumps(rec), flush=True)
+        print(json.dumps({k: v for k, v in rec.items() if k != "kernels"}), flush=True)
         if args.out:
             os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
             with open(args.out, "w") as f:

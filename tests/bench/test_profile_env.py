@@ -5,6 +5,8 @@ from __future__ import annotations
 import gzip
 import json
 
+import pytest
+
 from experiments import profile_env
 
 
@@ -44,6 +46,7 @@ def test_kernel_table_on_a_host_only_trace_skips_python_frames(tmp_path):
     assert [k["name"] for k in table["top"]] == ["gather_fusion"]
 
 
+@pytest.mark.slow  # 28 s on 2 cores: a whole tiny profile; the trace summaries above run by default
 def test_profile_parts_run_and_report(tmp_path):
     profile_env.main(["--env", "doorkey", "--log2", "2", "--steps", "2", "--repeats", "1",
                       "--parts", "apply_nodrop,observe_bits,observe_fused,predicates_dense,mrbt",

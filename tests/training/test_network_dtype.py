@@ -56,6 +56,7 @@ def test_compute_dtype_is_validated():
         network_for(_minigrid_obs(), 7, compute_dtype="int8")
 
 
+@pytest.mark.slow  # 19 s on 2 cores; the parameter and closeness tests above stay in the default run
 def test_short_bfloat16_training_learns():
     env = _corridor_env("rbt")
     cfg = ppo.make_config("fast", **SMALL, compute_dtype="bfloat16")
