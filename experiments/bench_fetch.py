@@ -21,6 +21,8 @@ import time
 import jax
 import numpy as np
 
+from envs.fetch.core import N_SUBSTEPS
+
 
 def bench_mjx(name: str, n: int, steps: int, repeats: int, trace: str | None = None) -> dict:
     from envs.fetch.env import FetchEnv
@@ -55,7 +57,7 @@ def bench_mjx(name: str, n: int, steps: int, repeats: int, trace: str | None = N
         times.append(time.perf_counter() - t0)
     best = min(times)
     rec = {"engine": "mjx", "task_space": name, "num_envs": n, "steps": steps, "seconds": best,
-           "env_steps_per_s": n * steps / best, "physics_steps_per_s": 20 * n * steps / best,
+           "env_steps_per_s": n * steps / best, "physics_steps_per_s": N_SUBSTEPS * n * steps / best,
            "first_call_s_incl_compile": compile_s, "device": str(jax.devices()[0]),
            "device_kind": jax.devices()[0].device_kind,
            "xla_flags": os.environ.get("XLA_FLAGS", "")}
@@ -67,7 +69,7 @@ def bench_mjx(name: str, n: int, steps: int, repeats: int, trace: str | None = N
         out = Path(trace) / f"{name}-{n}"
         compiled = rollout.lower(key, state).compile()
         rec["kernels"], _ = trace_kernels(lambda: jax.block_until_ready(compiled(key, state)), compiled,
-                                          out / "trace", out / "hlo.txt.gz", steps * 20)
+                                          out / "trace", out / "hlo.txt.gz", steps * N_SUBSTEPS)
         rec["kernels"]["per"] = "physics substep"
     return rec
 
@@ -98,10 +100,10 @@ def bench_c(name: str, n: int, steps: int, repeats: int) -> dict:
     t0 = time.perf_counter()
     for _ in range(steps):
         for d in datas:
-            mujoco.mj_step(batch.model, d, nstep=20)
+            mujoco.mj_step(batch.model, d, nstep=N_SUBSTEPS)
     physics_only = time.perf_counter() - t0
     return {"engine": "c", "task_space": name, "num_envs": n, "steps": steps, "seconds": best,
-            "env_steps_per_s": n * steps / best, "physics_steps_per_s": 20 * n * steps / best,
+            "env_steps_per_s": n * steps / best, "physics_steps_per_s": N_SUBSTEPS * n * steps / best,
             "physics_only_env_steps_per_s": n * steps / physics_only, "threads": 1,
             "cpu": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
 

@@ -16,3 +16,16 @@ def test_bad_arguments_are_errors(argv, message, capsys):
         bench_fetch.main(argv)
     assert e.value.code == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.slow  # one MJX rollout compiled twice on the CPU: about 50 s
+def test_trace_adds_a_kernel_table_per_substep(tmp_path, monkeypatch):
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_enable_fast_math=false")
+    (rec,) = bench_fetch.main(["--engine", "mjx", "--envs", "2", "--steps", "2", "--repeats", "1",
+                               "--trace", str(tmp_path / "tr"), "--out", str(tmp_path / "b.json")])
+    assert rec["xla_flags"] == "--xla_cpu_enable_fast_math=false"
+    table = rec["kernels"]
+    assert table["per"] == "physics substep"
+    assert table["events"] > 0 and table["events_per_step"] == table["events"] / (2 * bench_fetch.N_SUBSTEPS)
+    assert table["top"] and table["device_busy_us"] > 0
+    assert (tmp_path / "tr" / "pickandplace2-2" / "hlo.txt.gz").stat().st_size > 0
