@@ -2,9 +2,9 @@
 
 Importing this package registers the task spaces `pickandplace` and `pickandplace2`. Modules:
 schema (predicates, task spaces), model (MJCF scene and state layout), core (engine-neutral
-actions, sampling, observation, predicates, success), env (MJX environment), cengine (C-engine
-batch for CPU tests and baselines), expert (scripted jittable policy), render (RGB frames, GIFs),
-measure_grip_step (writes grip_step.json).
+actions, sampling, observation, predicates, success), env (MJX environment), hostenv (C engine
+from inside jit, for CPU training), cengine (C-engine batch for CPU tests and baselines), expert
+(scripted jittable policy), render (RGB frames, GIFs), measure_grip_step (writes grip_step.json).
 """
 
 import json as _json
@@ -21,18 +21,29 @@ GRIP_STEP: float = _GRIP["grip_step"]
 GRIP_FIRST_STEP: float = _GRIP["first_move_min"]
 
 
-def make(name: str, stochastic: bool = False):
-    """The MJX environment of a Fetch task space (pickandplace | pickandplace2)."""
-    from envs.fetch.env import FetchEnv
+ENGINES = ("mjx", "c")
 
-    return FetchEnv(name, stochastic=stochastic)
+
+def make(name: str, stochastic: bool = False, engine: str = "mjx"):
+    """The environment of a Fetch task space (pickandplace | pickandplace2): on MJX (`engine="mjx"`,
+    for accelerators) or on MuJoCo's C engine through a host callback (`engine="c"`, for CPUs)."""
+    if engine == "mjx":
+        from envs.fetch.env import FetchEnv
+
+        return FetchEnv(name, stochastic=stochastic)
+    if engine == "c":
+        from envs.fetch.hostenv import HostFetchEnv
+
+        return HostFetchEnv(name, stochastic=stochastic)
+    raise ValueError(f"engine={engine!r}: expected one of {', '.join(ENGINES)}")
 
 
 def _register():
     from envs.registry import register_env
 
     for name in ("pickandplace", "pickandplace2"):
-        register_env(name, lambda stochastic=False, _name=name: make(_name, stochastic=stochastic))
+        register_env(name, lambda stochastic=False, engine="mjx", _name=name: make(_name, stochastic=stochastic,
+                                                                                 engine=engine))
 
 
 _register()

@@ -1,0 +1,154 @@
+"""Fetch stepped by MuJoCo's C engine from inside `jit`: the CPU training path.
+
+MJX is 1,000-4,000x slower than the C engine on a CPU (REFERENCE.md), which keeps Fetch training
+off CPUs, and it is launch-bound on a GPU at the few-environment batches of the paper's PPO
+(2,048 steps per update from one environment). This environment keeps everything of
+envs/fetch/core.py in JAX and runs only the N_SUBSTEPS physics steps per action on the host,
+through `jax.pure_callback`, so it fits the same `jit` / `vmap` / `lax.scan` training loop as the
+MJX environment:
+
+    env = envs.make("pickandplace2", engine="c")       # config: env_kwargs.engine=c
+    obs, state = env.reset(key)
+    obs, state, reward, terminated, truncated, info = env.step(key, state, action)
+
+The callback is a pure function of its inputs: the physical state it carries (qpos, qvel and the
+solver's warm start, `qacc_warmstart`) is all MuJoCo reads from one step to the next for this
+model (no activations, no plugins), so a step does not depend on which scratch MjData computes it.
+Precision: the state is float32 between actions (as on MJX); the C engine integrates in float64.
+Under `vmap` the callback receives the whole batch and steps it in a loop.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from envs.fetch import core as C
+from envs.fetch import model as M
+
+
+@struct.dataclass
+class HostPhysics:
+    """What the C engine needs to continue a trajectory exactly (float32 between actions)."""
+
+    qpos: jax.Array  # float32[NQ]
+    qvel: jax.Array  # float32[NV]
+    qacc_warmstart: jax.Array  # float32[NV]: the constraint solver's warm start
+
+
+# Scratch MjData, lent to one callback at a time. Not threading.local: XLA runs callbacks on worker
+# threads whose Python thread state is torn down after each call, and freeing an MjData there crashes.
+_pool: list = []
+_pool_lock = threading.Lock()
+
+
+def _borrow():
+    import mujoco
+
+    with _pool_lock:
+        if _pool:
+            return _pool.pop()
+    return mujoco.MjData(M.load_model())
+
+
+def _give_back(d) -> None:
+    with _pool_lock:
+        _pool.append(d)
+
+
+def host_substeps(qpos, qvel, warm, mocap_pos, ctrl):
+    """N_SUBSTEPS C-engine steps for every environment of a batch (any leading shape).
+
+    Returns (qpos, qvel, qacc_warmstart) as float32 arrays of the input shapes."""
+    model, d = M.load_model(), _borrow()
+    try:
+        return _step_batch(model, d, qpos, qvel, warm, mocap_pos, ctrl)
+    finally:
+        _give_back(d)
+
+
+def _step_batch(model, d, qpos, qvel, warm, mocap_pos, ctrl):
+    import mujoco
+
+    shape = qpos.shape[:-1]
+    qpos, qvel, warm = (np.asarray(x, np.float64).reshape(-1, x.shape[-1]) for x in (qpos, qvel, warm))
+    mocap_pos = np.asarray(mocap_pos, np.float64).reshape(-1, M.NMOCAP, 3)
+    ctrl = np.asarray(ctrl, np.float64).reshape(-1, M.NU)
+    n = qpos.shape[0]
+    # separate C-contiguous outputs: XLA may read callback results as raw buffers
+    out_qpos, out_qvel, out_warm = np.empty((n, M.NQ), np.float32), np.empty((n, M.NV), np.float32), \
+        np.empty((n, M.NV), np.float32)
+    for i in range(n):
+        mujoco.mj_resetData(model, d)
+        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos[i], qvel[i], warm[i]
+        d.mocap_pos[:], d.ctrl[:] = mocap_pos[i], ctrl[i]
+        mujoco.mj_step(model, d, nstep=C.N_SUBSTEPS)
+        out_qpos[i], out_qvel[i], out_warm[i] = d.qpos, d.qvel, d.qacc_warmstart
+    return (out_qpos.reshape(shape + (M.NQ,)), out_qvel.reshape(shape + (M.NV,)), out_warm.reshape(shape + (M.NV,)))
+
+
+def _substeps(physics: HostPhysics, mocap_pos, ctrl) -> HostPhysics:
+    shapes = (jax.ShapeDtypeStruct(physics.qpos.shape, jnp.float32),
+              jax.ShapeDtypeStruct(physics.qvel.shape, jnp.float32),
+              jax.ShapeDtypeStruct(physics.qacc_warmstart.shape, jnp.float32))
+    qpos, qvel, warm = jax.pure_callback(host_substeps, shapes, physics.qpos, physics.qvel, physics.qacc_warmstart,
+                                         mocap_pos.astype(jnp.float32), ctrl.astype(jnp.float32),
+                                         vmap_method="broadcast_all")
+    return HostPhysics(qpos=qpos, qvel=qvel, qacc_warmstart=warm)
+
+
+def _make_physics(qpos, qvel) -> HostPhysics:
+    return HostPhysics(qpos=qpos.astype(jnp.float32), qvel=qvel.astype(jnp.float32),
+                       qacc_warmstart=jnp.zeros(M.NV, jnp.float32))
+
+
+class HostFetchEnv:
+    """One Fetch task space on MuJoCo's C engine via jax.pure_callback (envs/base.py contract)."""
+
+    engine = "c"
+
+    def __init__(self, name: str = "pickandplace", stochastic: bool = False):
+        import mujoco  # noqa: F401  (fail here, not inside a trace, when MuJoCo is missing)
+
+        self.core = C.core_for(name)
+        self.task_space = self.core.task_space
+        self.stochastic = bool(stochastic)
+        self.mj_model = M.load_model()
+        if self.mj_model.na != 0:
+            raise ValueError("the C-engine env carries qpos, qvel and warm start only: "
+                             "the model must have no activations")
+
+    def __repr__(self) -> str:
+        return f"HostFetchEnv({self.task_space.name!r}, stochastic={self.stochastic})"
+
+    @property
+    def default_params(self) -> C.FetchParams:
+        return C.FetchParams(max_steps=C.MAX_STEPS, open_prob=C.STOCHASTIC_OPEN_PROB if self.stochastic else 0.0)
+
+    @property
+    def num_actions(self) -> int:
+        return self.core.num_actions
+
+    def reset(self, key: jax.Array, params: C.FetchParams | None = None):
+        state = self.core.initial_state(key, _make_physics)
+        return self.core.observation(state), state
+
+    def step(self, key: jax.Array, state: C.FetchState, action: jax.Array, params: C.FetchParams | None = None):
+        params = self.default_params if params is None else params
+        cmd = self.core.command(key, state, action, params)
+        state = self.core.advance(state, cmd, _substeps(state.physics, cmd.mocap_pos, cmd.ctrl))
+        obs, reward, terminated, truncated, info = self.core.outputs(state, cmd, params)
+        return obs, state, reward, terminated, truncated, info
+
+    def predicates(self, state: C.FetchState) -> dict:
+        return self.core.predicates(state)
+
+    def task(self, state: C.FetchState) -> dict:
+        return self.core.task(state)
+
+
+__all__ = ["HostFetchEnv", "HostPhysics", "host_substeps"]

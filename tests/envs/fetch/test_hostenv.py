@@ -1,0 +1,133 @@
+"""The C-engine Fetch env that runs inside jit (envs/fetch/hostenv.py), held to the C-engine batch."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import envs
+from envs.fetch import core as C
+from envs.fetch import model as M
+from envs.fetch.cengine import CEngineBatch
+from envs.fetch.expert import expert_policy
+from envs.fetch.hostenv import HostFetchEnv, HostPhysics, host_substeps
+
+ACTIONS = [0, 0, 2, 4, 5, 5, 5, 5, 7, 7, 4, 4, 4, 1, 3, 6, 5, 5, 4, 2, 0, 7, 4, 4, 4, 4, 1, 1, 1, 1]
+
+
+def test_restart_from_carried_state_is_exact():
+    """qpos, qvel and qacc_warmstart are all that carries over: restarting a fresh MjData from them
+    (what each callback does) gives bit-identical physics to continuing one MjData."""
+    m = M.load_model()
+    live, fresh = mujoco.MjData(m), mujoco.MjData(m)
+    live.qpos[:] = [1.30, 0.80, C.BLOCK_REST_Z, 1, 0, 0, 0, 0, 0, 0, 0.05, 0.05]
+    mujoco.mj_forward(m, live)
+    rng = np.random.default_rng(0)
+    grip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")
+    for t in range(12):
+        mocap = live.mocap_pos.copy()
+        mocap[M.MOCAP_GRIP] = live.xpos[grip] + rng.normal(0, 0.02, 3)
+        ctrl = np.full(M.NU, C.FINGER_CLOSED_CTRL if t > 6 else C.FINGER_OPEN_CTRL)
+        state = live.qpos.copy(), live.qvel.copy(), live.qacc_warmstart.copy()
+        live.mocap_pos[:], live.ctrl[:] = mocap, ctrl
+        mujoco.mj_step(m, live, nstep=C.N_SUBSTEPS)
+        mujoco.mj_resetData(m, fresh)
+        fresh.qpos[:], fresh.qvel[:], fresh.qacc_warmstart[:] = state
+        fresh.mocap_pos[:], fresh.ctrl[:] = mocap, ctrl
+        mujoco.mj_step(m, fresh, nstep=C.N_SUBSTEPS)
+        np.testing.assert_array_equal(live.qpos, fresh.qpos)
+        np.testing.assert_array_equal(live.qvel, fresh.qvel)
+
+
+def test_host_substeps_batches_keep_order():
+    """A batch (any leading shape) gives each environment the result it gets alone."""
+    rng = np.random.default_rng(1)
+    n = 3
+    qpos = np.tile(np.array([1.30, 0.80, C.BLOCK_REST_Z, 1, 0, 0, 0, 0, 0, 0, 0.05, 0.05], np.float32), (n, 1))
+    qpos[:, 7:10] = rng.uniform(-0.05, 0.05, (n, 3))
+    qvel, warm = np.zeros((n, M.NV), np.float32), np.zeros((n, M.NV), np.float32)
+    mocap = (np.tile(M.GRIP_HOME, (n, M.NMOCAP, 1)) + rng.normal(0, 0.03, (n, M.NMOCAP, 3))).astype(np.float32)
+    ctrl = np.full((n, M.NU), C.FINGER_OPEN_CTRL, np.float32)
+    together = host_substeps(qpos, qvel, warm, mocap, ctrl)
+    for i in range(n):
+        alone = host_substeps(qpos[i], qvel[i], warm[i], mocap[i], ctrl[i])
+        for a, b in zip(alone, together):
+            np.testing.assert_array_equal(a, b[i])
+    assert not np.allclose(together[0][0], together[0][1])  # the envs really differ
+    grid = host_substeps(*(x.reshape((1, n) + x.shape[1:]) for x in (qpos, qvel, warm, mocap, ctrl)))
+    for a, b in zip(grid, together):
+        np.testing.assert_array_equal(a[0], b)
+
+
+@pytest.mark.parametrize("stochastic", [False, True])
+def test_jitted_steps_track_the_cengine_batch(stochastic):
+    """Same actions and keys as the C-engine batch (which keeps one float64 MjData per env): the
+    only difference is float32 rounding of the carried state, which stays far below a grip step."""
+    env = envs.make("pickandplace2", stochastic=stochastic, engine="c")
+    assert isinstance(env, HostFetchEnv)
+    batch = CEngineBatch("pickandplace2", n=1, stochastic=stochastic)
+    key = jax.random.PRNGKey(3)
+    _, ref = batch.reset(key)
+    state = jax.tree.map(lambda x: x[0], ref)
+    state = state.replace(physics=HostPhysics(qpos=state.physics.qpos, qvel=state.physics.qvel,
+                                              qacc_warmstart=jnp.zeros(M.NV, jnp.float32)))
+    step = jax.jit(env.step)
+    for t, a in enumerate(ACTIONS):
+        k = jax.random.fold_in(key, t)
+        obs, state, reward, term, trunc, info = step(jax.random.split(k, 1)[0], state, jnp.int32(a))
+        ref_obs, ref, ref_reward, *_ = batch.step(k, ref, np.array([a]))
+        assert bool(state.closed) == bool(ref.closed[0]), t
+        np.testing.assert_allclose(np.asarray(state.physics.qpos), np.asarray(ref.physics.qpos[0]), atol=2e-3)
+        np.testing.assert_allclose(np.asarray(obs["state"]), np.asarray(ref_obs["state"][0]), atol=2e-3)
+        assert float(reward) == float(ref_reward[0])
+
+
+def test_expert_solves_episodes_under_jit_vmap_scan():
+    """The scripted expert, rolled out entirely inside one jit (vmap over envs, lax.scan over time),
+    succeeds as it does on the C-engine batch (>= 95 % there, tests/envs/fetch/test_expert.py)."""
+    env = envs.make("pickandplace", engine="c")
+    n = 12
+
+    @jax.jit
+    def rollout(key):
+        _, state = jax.vmap(env.reset)(jax.random.split(key, n))
+
+        def body(carry, k):
+            state, done = carry
+            preds, task = jax.vmap(env.predicates)(state), jax.vmap(env.task)(state)
+            action = jax.vmap(expert_policy)(preds, task)
+            _, state, _, term, trunc, _ = jax.vmap(env.step)(jax.random.split(k, n), state, action)
+            success = term & ~done
+            return (state, done | term | trunc), success
+
+        _, success = jax.lax.scan(body, (state, jnp.zeros(n, bool)), jax.random.split(key, C.MAX_STEPS))
+        return success.any(axis=0)
+
+    success = np.asarray(rollout(jax.random.PRNGKey(5)))
+    assert success.mean() >= 10 / 12, success
+
+
+def test_unknown_engine_is_a_clear_error():
+    with pytest.raises(ValueError, match="engine='warp'.*mjx, c"):
+        envs.make("pickandplace", engine="warp")
+
+
+def test_training_on_the_c_engine_runs_and_repeats(tmp_path):
+    """`env_kwargs.engine=c` through experiments.run; the host callback keeps runs reproducible."""
+    from experiments.run import main
+
+    args = ["config=pickandplace2", "env_kwargs.engine=c", "seeds=1", "total_steps=4096", "ppo.num_envs=4",
+            "ppo.num_steps=512", "ppo.minibatch_size=512", "eval_episodes=4", "progress=false", f"out={tmp_path}"]
+    first, second = main(args + ["name=a"]), main(args + ["name=b"])
+    metrics = (first / "metrics.csv").read_text()
+    assert len(metrics.splitlines()) == 1 + 4096 // 2048 and metrics == (second / "metrics.csv").read_text()
+    assert (first / "final_eval.json").read_text() == (second / "final_eval.json").read_text()
+
+
+def test_unknown_engine_in_a_config_is_a_config_error(tmp_path):
+    from experiments.config import ConfigError
+    from experiments.run import main
+
+    with pytest.raises((ConfigError, SystemExit), match="engine='warp'"):
+        main(["config=pickandplace", "env_kwargs.engine=warp", "progress=false", f"out={tmp_path}"])
