@@ -102,7 +102,8 @@ def plot_success(csv_path, out_png, title: str = "", smooth: int = 10, min_episo
             mean, std = np.nanmean(rates, 0), np.nanstd(rates, 0)
         color = COLORS.get(ablation)
         label = {"mrbt": "MRBT", "rbt": "RBT", "procedure": "Procedure", "task": "Task"}.get(ablation, ablation)
-        ax.plot(steps, mean, color=color, label=f"{label} ({rates.shape[0]} seeds)", lw=1.5)
+        n = rates.shape[0]
+        ax.plot(steps, mean, color=color, label=f"{label} ({n} seed{'' if n == 1 else 's'})", lw=1.5)
         ax.fill_between(steps, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), color=color, alpha=0.2, lw=0)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("success rate")
