@@ -124,6 +124,17 @@ def test_training_on_the_c_engine_runs_and_repeats(tmp_path):
     assert len(metrics.splitlines()) == 1 + 4096 // 2048 and metrics == (second / "metrics.csv").read_text()
     assert (first / "final_eval.json").read_text() == (second / "final_eval.json").read_text()
 
+    from experiments import fetch_outcomes  # the failure breakdown reads the same folder
+
+    report = fetch_outcomes.main([f"run={first}", "episodes=4"])
+    assert (first / "fetch_outcomes.json").is_file() and len(report["runs"]) == 1
+    run = report["runs"][0]
+    assert run["ablation"] == "mrbt" and sum(r["episodes"] for r in run["per_target"].values()) == 4
+    with pytest.raises(SystemExit, match="unknown keys: episode"):
+        fetch_outcomes.main([f"run={first}", "episode=4"])
+    with pytest.raises(SystemExit, match="not a run folder"):
+        fetch_outcomes.main([f"run={tmp_path}"])
+
 
 def test_unknown_engine_in_a_config_is_a_config_error(tmp_path):
     from experiments.config import ConfigError
@@ -131,3 +142,33 @@ def test_unknown_engine_in_a_config_is_a_config_error(tmp_path):
 
     with pytest.raises((ConfigError, SystemExit), match="engine='warp'"):
         main(["config=pickandplace", "env_kwargs.engine=warp", "progress=false", f"out={tmp_path}"])
+
+
+def test_outcomes_tell_a_mission_blind_policy_from_the_expert():
+    """experiments.fetch_outcomes counted against scripted truth: the expert succeeds and never
+    parks the block at the other target; the same expert aimed at the *other* target (a policy
+    that misreads its mission) fails and is counted at the other target."""
+    from envs.fetch.expert import expert_action
+    from experiments.fetch_outcomes import fetch_state, outcomes, summarize
+
+    env = envs.make("pickandplace2", engine="c")
+
+    def aimed(wrong):
+        def policy(obs, state, key):
+            fs = fetch_state(state)
+            preds = jax.vmap(env.predicates)(fs)
+            index = (1 - fs.target_index) if wrong else fs.target_index
+            return jax.vmap(expert_action)(preds, index)
+        return policy
+
+    right = outcomes(env, env, aimed(False), jax.random.PRNGKey(0), 16)
+    wrong = outcomes(env, env, aimed(True), jax.random.PRNGKey(0), 16)
+    np.testing.assert_array_equal(right["target"], wrong["target"])  # same episodes
+    assert right["success"].mean() >= 14 / 16 and right["held"].mean() >= 14 / 16
+    assert right["other"].mean() <= 2 / 16
+    assert wrong["success"].mean() <= 2 / 16 and wrong["held"].mean() >= 14 / 16
+    assert wrong["other"].mean() >= 14 / 16
+    assert np.all(right["closest"][right["success"]] <= 0.05)
+    s = summarize(wrong, ("green", "yellow"))
+    assert s["all"]["episodes"] == 16 == sum(r["episodes"] for r in s["per_target"].values())
+    assert s["all"]["at_other_target"] == wrong["other"].mean()
