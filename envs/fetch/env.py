@@ -61,10 +61,13 @@ class FetchEnv:
     def step(self, key: jax.Array, state: C.FetchState, action: jax.Array, params: C.FetchParams | None = None):
         params = self.default_params if params is None else params
         cmd = self.core.command(key, state, action, params)
-        physics = mjx_substeps(self.mjx_model, state.physics, cmd.mocap_pos, cmd.ctrl)
-        state = self.core.advance(state, cmd, physics)
+        state = self.core.advance(state, cmd, self._substeps(state.physics, cmd))
         obs, reward, terminated, truncated, info = self.core.outputs(state, cmd, params)
         return obs, state, reward, terminated, truncated, info
+
+    def _substeps(self, physics, cmd: C.Command):
+        """The engine: N_SUBSTEPS physics steps holding cmd's mocap targets and finger controls."""
+        return mjx_substeps(self.mjx_model, physics, cmd.mocap_pos, cmd.ctrl)
 
     def predicates(self, state: C.FetchState) -> dict:
         return self.core.predicates(state)

@@ -29,6 +29,7 @@ from flax import struct
 
 from envs.fetch import core as C
 from envs.fetch import model as M
+from envs.fetch.env import FetchEnv
 
 
 @struct.dataclass
@@ -91,7 +92,7 @@ def _step_batch(model, d, qpos, qvel, warm, mocap_pos, ctrl):
     return (out_qpos.reshape(shape + (M.NQ,)), out_qvel.reshape(shape + (M.NV,)), out_warm.reshape(shape + (M.NV,)))
 
 
-def _substeps(physics: HostPhysics, mocap_pos, ctrl) -> HostPhysics:
+def _host_substeps(physics: HostPhysics, mocap_pos, ctrl) -> HostPhysics:
     shapes = (jax.ShapeDtypeStruct(physics.qpos.shape, jnp.float32),
               jax.ShapeDtypeStruct(physics.qvel.shape, jnp.float32),
               jax.ShapeDtypeStruct(physics.qacc_warmstart.shape, jnp.float32))
@@ -106,8 +107,9 @@ def _make_physics(qpos, qvel) -> HostPhysics:
                        qacc_warmstart=jnp.zeros(M.NV, jnp.float32))
 
 
-class HostFetchEnv:
-    """One Fetch task space on MuJoCo's C engine via jax.pure_callback (envs/base.py contract)."""
+class HostFetchEnv(FetchEnv):
+    """One Fetch task space on MuJoCo's C engine via jax.pure_callback (envs/base.py contract).
+    Everything but the engine (params, step, predicates, task) is FetchEnv's."""
 
     engine = "c"
 
@@ -125,30 +127,12 @@ class HostFetchEnv:
     def __repr__(self) -> str:
         return f"HostFetchEnv({self.task_space.name!r}, stochastic={self.stochastic})"
 
-    @property
-    def default_params(self) -> C.FetchParams:
-        return C.FetchParams(max_steps=C.MAX_STEPS, open_prob=C.STOCHASTIC_OPEN_PROB if self.stochastic else 0.0)
-
-    @property
-    def num_actions(self) -> int:
-        return self.core.num_actions
-
     def reset(self, key: jax.Array, params: C.FetchParams | None = None):
         state = self.core.initial_state(key, _make_physics)
         return self.core.observation(state), state
 
-    def step(self, key: jax.Array, state: C.FetchState, action: jax.Array, params: C.FetchParams | None = None):
-        params = self.default_params if params is None else params
-        cmd = self.core.command(key, state, action, params)
-        state = self.core.advance(state, cmd, _substeps(state.physics, cmd.mocap_pos, cmd.ctrl))
-        obs, reward, terminated, truncated, info = self.core.outputs(state, cmd, params)
-        return obs, state, reward, terminated, truncated, info
-
-    def predicates(self, state: C.FetchState) -> dict:
-        return self.core.predicates(state)
-
-    def task(self, state: C.FetchState) -> dict:
-        return self.core.task(state)
+    def _substeps(self, physics: HostPhysics, cmd: C.Command) -> HostPhysics:
+        return _host_substeps(physics, cmd.mocap_pos, cmd.ctrl)
 
 
 __all__ = ["HostFetchEnv", "HostPhysics", "host_substeps"]
