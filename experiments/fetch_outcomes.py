@@ -24,7 +24,6 @@ import yaml
 from experiments.config import parse_overrides
 
 KEYS = {"run", "episodes", "seed"}
-SUCCESS_BOX = 0.05  # per axis, the task goal's tolerance (envs/fetch/schema.py)
 
 
 def fetch_state(state):
@@ -36,40 +35,37 @@ def fetch_state(state):
     return state
 
 
-def outcomes(env, base, policy, key, episodes: int, env_params=None) -> dict:
-    """Roll `episodes` parallel episodes (first episode per env only) of `policy(obs, state, key)`
-    on `env` (a Fetch env or a wrapper of one; `base` is the Fetch env, for predicates).
+def make_outcomes(env, base, policy, episodes: int):
+    """A jitted `roll(params, env_params, key) -> dict` of `episodes` parallel episodes (first
+    episode per env only) of `policy(params, obs, state, key)` on `env` (a Fetch env or a wrapper
+    of one; `base` is the Fetch env, for predicates). Compiled once for all runs of a folder.
 
-    Returns numpy arrays over episodes: success, held (block ever held), other (block ever within
-    the success box of a non-mission target; always False with one target), target (mission
-    target index) and closest (closest per-axis-max distance of the block to the mission target)."""
-    env_params = env.default_params if env_params is None else env_params
+    Returns arrays over episodes: success, held (block ever held), other (block ever within the
+    success box of a non-mission target; always False with one target), target (mission target
+    index) and closest (closest per-axis-max distance of the block to the mission target)."""
+    from envs.fetch.schema import GOAL_TOLERANCE
+
     step = getattr(env, "step_without_reset", env.step)
     max_steps = int(base.default_params.max_steps) + 1
 
-    def dist_to(block, targets, index):
-        return jnp.max(jnp.abs(block - targets[index]), axis=-1)
-
     @jax.jit
-    def roll(key):
+    def roll(params, env_params, key):
         key, k0 = jax.random.split(key)
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k0, episodes), env_params)
         target = fetch_state(state).target_index
-        h = fetch_state(state).targets.shape[1]
+        is_mission = jnp.arange(fetch_state(state).targets.shape[1]) == target[:, None]  # [episodes, h]
 
         def body(carry, _):
             obs, state, key, ended, success, held, other, closest = carry
             key, k_act, k_env = jax.random.split(key, 3)
-            action = policy(obs, state, k_act)
+            action = policy(params, obs, state, k_act)
             obs, state, _, term, trunc, info = jax.vmap(step, in_axes=(0, 0, 0, None))(
                 jax.random.split(k_env, episodes), state, action, env_params)
-            fs = fetch_state(state)
-            preds = jax.vmap(base.predicates)(fs)
-            block, targets = preds["block_pos"], preds["target_pos"]
+            preds = jax.vmap(base.predicates)(fetch_state(state))
+            dist = jnp.max(jnp.abs(preds["block_pos"][:, None] - preds["target_pos"]), axis=-1)  # [episodes, h]
+            d = jnp.sum(jnp.where(is_mission, dist, 0.0), axis=-1)
+            at_other = jnp.any((dist <= GOAL_TOLERANCE) & ~is_mission, axis=-1)
             live = ~ended
-            d = jax.vmap(dist_to)(block, targets, fs.target_index)
-            d_all = jnp.max(jnp.abs(block[:, None] - targets), axis=-1)  # [episodes, h]
-            at_other = jnp.any((d_all <= SUCCESS_BOX) & (jnp.arange(h) != fs.target_index[:, None]), axis=-1)
             done = (term | trunc) & live
             return (obs, state, key, ended | done, success | (done & info["success"]),
                     held | (live & preds["block_held"]), other | (live & at_other),
@@ -80,7 +76,14 @@ def outcomes(env, base, policy, key, episodes: int, env_params=None) -> dict:
         (_, _, _, _, success, held, other, closest), _ = jax.lax.scan(body, carry, None, length=max_steps)
         return dict(success=success, held=held, other=other, target=target, closest=closest)
 
-    return {k: np.asarray(v) for k, v in jax.device_get(roll(key)).items()}
+    return roll
+
+
+def outcomes(env, base, policy, key, episodes: int, params=None, env_params=None) -> dict:
+    """One call of make_outcomes' rollout, as numpy arrays."""
+    roll = make_outcomes(env, base, policy, episodes)
+    env_params = env.default_params if env_params is None else env_params
+    return {k: np.asarray(v) for k, v in jax.device_get(roll(params, env_params, key)).items()}
 
 
 def summarize(out: dict, target_names) -> dict:
@@ -126,15 +129,14 @@ def main(argv=None) -> dict:
     print(f"{run_dir}: {study.num_runs} runs, checkpoint after {updates} updates, {episodes} episodes each")
     print(f"{'ablation':>10} {'seed':>4} {'target':>7} {'episodes':>8} {'success':>7} {'held':>5} "
           f"{'succ|held':>9} {'at other':>8} {'closest m':>9}")
+    roll = make_outcomes(study.env, study.base_env,
+                         lambda params, obs, state, key: study.trainer.policy(params, obs, key, False), episodes)
     for i, (ablation, s) in enumerate(study.run_labels()):
         params = jax.tree_util.tree_map(lambda x, i=i: x[i], rs.params)
-        env_params = study.params if study.params_axes is None else jax.tree_util.tree_map(
-            lambda x, i=i: x[i], study.params)
-
-        def policy(obs, state, key, params=params):
-            return study.trainer.policy(params, obs, key, False)
-
-        out = outcomes(study.env, study.base_env, policy, jax.random.key(seed + 300_000 + i), episodes, env_params)
+        env_params = study.env.default_params if study.params is None else (
+            study.params if study.params_axes is None else jax.tree_util.tree_map(lambda x, i=i: x[i], study.params))
+        out = {k: np.asarray(v) for k, v in
+               jax.device_get(roll(params, env_params, jax.random.key(seed + 300_000 + i))).items()}
         summary = summarize(out, names)
         report["runs"].append({"ablation": ablation, "seed": s, **summary})
         for name, r in [("all", summary["all"])] + list(summary["per_target"].items()):

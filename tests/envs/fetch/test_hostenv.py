@@ -154,7 +154,7 @@ def test_outcomes_tell_a_mission_blind_policy_from_the_expert():
     env = envs.make("pickandplace2", engine="c")
 
     def aimed(wrong):
-        def policy(obs, state, key):
+        def policy(params, obs, state, key):
             fs = fetch_state(state)
             preds = jax.vmap(env.predicates)(fs)
             index = (1 - fs.target_index) if wrong else fs.target_index
