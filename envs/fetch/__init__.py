@@ -24,17 +24,21 @@ GRIP_FIRST_STEP: float = _GRIP["first_move_min"]
 ENGINES = ("mjx", "c")
 
 
-def make(name: str, stochastic: bool = False, engine: str = "mjx"):
+def make(name: str, stochastic: bool = False, engine: str = "mjx", goal_obs: bool = False):
     """The environment of a Fetch task space (pickandplace | pickandplace2): on MJX (`engine="mjx"`,
-    for accelerators) or on MuJoCo's C engine through a host callback (`engine="c"`, for CPUs)."""
+    for accelerators) or on MuJoCo's C engine through a host callback (`engine="c"`, for CPUs).
+    `goal_obs=True` appends the mission target's position to the observation (3 values; a
+    deviation from the paper's layout, for PickAndPlace2's mission-conditioning study)."""
+    if not isinstance(goal_obs, bool):
+        raise ValueError(f"goal_obs={goal_obs!r}: expected true or false")
     if engine == "mjx":
         from envs.fetch.env import FetchEnv
 
-        return FetchEnv(name, stochastic=stochastic)
+        return FetchEnv(name, stochastic=stochastic, goal_obs=goal_obs)
     if engine == "c":
         from envs.fetch.hostenv import HostFetchEnv
 
-        return HostFetchEnv(name, stochastic=stochastic)
+        return HostFetchEnv(name, stochastic=stochastic, goal_obs=goal_obs)
     raise ValueError(f"engine={engine!r}: expected one of {', '.join(ENGINES)}")
 
 
@@ -42,8 +46,8 @@ def _register():
     from envs.registry import register_env
 
     for name in ("pickandplace", "pickandplace2"):
-        register_env(name, lambda stochastic=False, engine="mjx", _name=name: make(_name, stochastic=stochastic,
-                                                                                 engine=engine))
+        register_env(name, lambda stochastic=False, engine="mjx", goal_obs=False, _name=name:
+                     make(_name, stochastic=stochastic, engine=engine, goal_obs=goal_obs))
 
 
 _register()

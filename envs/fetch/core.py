@@ -116,12 +116,15 @@ class Command:
 class FetchCore:
     """Everything of a Fetch task space except the physics engine. Hashable by identity."""
 
-    def __init__(self, task_space: TaskSpace):
+    def __init__(self, task_space: TaskSpace, goal_obs: bool = False):
         from mrbt_jax.logic import compile_formula, parse_formula
 
         if task_space.name not in ("pickandplace", "pickandplace2"):
             raise ValueError(f"not a Fetch task space: {task_space.name!r}")
         self.task_space = task_space
+        # goal_obs: also observe the mission target's position (Gymnasium-Robotics' desired_goal), so
+        # that a policy need not learn to pick a target by the mission words. Not the paper's layout.
+        self.goal_obs = bool(goal_obs)
         self.num_targets = len(task_space.schema.domain("target").values)
         self._goal = compile_formula(parse_formula(task_space.goal, task_space))
         if self.num_targets == 1:
@@ -136,7 +139,7 @@ class FetchCore:
 
     @property
     def obs_size(self) -> int:
-        return 25 + 3 * self.num_targets
+        return 25 + 3 * self.num_targets + 3 * self.goal_obs
 
     # ---------------------------------------------------------------- sampling
     def sample(self, key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -226,7 +229,8 @@ class FetchCore:
         [0:3] grip pos, [3:6] block pos, [6:9] block - grip, [9:11] finger joints, [11:14] block
         Euler angles (roll, pitch, yaw), [14:17] block velocity relative to the grip * DT,
         [17:20] block angular velocity (world frame) * DT, [20:23] grip velocity * DT,
-        [23:25] finger joint velocities * DT, [25:] target positions.
+        [23:25] finger joint velocities * DT, [25:25 + 3 h] target positions, and with goal_obs
+        [25 + 3 h:] the mission target's position again.
         """
         qpos, qvel = state.physics.qpos, state.physics.qvel
         grip, block = grip_pos(qpos), qpos[M.QPOS_BLOCK_POS]
@@ -237,6 +241,7 @@ class FetchCore:
             grip, block, block - grip, qpos[M.QPOS_FINGERS], quat_to_euler(quat),
             (block_v - grip_v) * DT, block_w * DT, grip_v * DT, qvel[M.QVEL_FINGERS] * DT,
             state.targets.reshape(-1),
+            *([state.targets[state.target_index]] if self.goal_obs else []),
         ]).astype(jnp.float32)
         return {"state": vec, "mission": jnp.asarray(self.mission_table)[state.target_index]}
 
@@ -297,8 +302,8 @@ def _check_action(action, n: int) -> None:
 
 
 @functools.lru_cache(maxsize=None)
-def core_for(name: str) -> FetchCore:
+def core_for(name: str, goal_obs: bool = False) -> FetchCore:
     spaces = {"pickandplace": PICKANDPLACE, "pickandplace2": PICKANDPLACE2}
     if name not in spaces:
         raise ValueError(f"unknown Fetch task space {name!r}; known: {', '.join(spaces)}")
-    return FetchCore(spaces[name])
+    return FetchCore(spaces[name], goal_obs=goal_obs)

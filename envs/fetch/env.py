@@ -25,10 +25,10 @@ def mjx_substeps(mx, data, mocap_pos, ctrl):
 class FetchEnv:
     """One Fetch task space on MJX. Hashable by identity, so it can be closed over under jit."""
 
-    def __init__(self, name: str = "pickandplace", stochastic: bool = False):
+    def __init__(self, name: str = "pickandplace", stochastic: bool = False, goal_obs: bool = False):
         from mujoco import mjx
 
-        self.core = C.core_for(name)
+        self.core = C.core_for(name, goal_obs=goal_obs)
         self.task_space = self.core.task_space
         self.stochastic = bool(stochastic)
         self.mj_model = M.load_model()
@@ -36,7 +36,10 @@ class FetchEnv:
         self._data0 = mjx.make_data(self.mjx_model)
 
     def __repr__(self) -> str:
-        return f"FetchEnv({self.task_space.name!r}, stochastic={self.stochastic})"
+        return f"{type(self).__name__}({self.task_space.name!r}, stochastic={self.stochastic}{self._repr_extra()})"
+
+    def _repr_extra(self) -> str:
+        return ", goal_obs=True" if self.core.goal_obs else ""
 
     @property
     def default_params(self) -> C.FetchParams:
@@ -76,9 +79,9 @@ class FetchEnv:
         return self.core.task(state)
 
 
-def make(name: str, stochastic: bool = False) -> FetchEnv:
+def make(name: str, stochastic: bool = False, goal_obs: bool = False) -> FetchEnv:
     """`envs.make` entry point for pickandplace / pickandplace2."""
-    return FetchEnv(name, stochastic=stochastic)
+    return FetchEnv(name, stochastic=stochastic, goal_obs=goal_obs)
 
 
 __all__ = ["FetchEnv", "make", "mjx_substeps"]

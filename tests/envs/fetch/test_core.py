@@ -85,6 +85,32 @@ def test_observation_layout_and_block_velocity_entries():
     assert " ".join(words) == "pick up and move the block to the yellow target location"
 
 
+@pytest.mark.parametrize("target_index", [0, 1])
+def test_goal_obs_appends_the_mission_target(target_index):
+    """goal_obs keeps the paper's 31 values and appends the position of the target the mission
+    names (the one the success test measures against), not of the other one."""
+    plain, with_goal = C.core_for("pickandplace2"), C.core_for("pickandplace2", goal_obs=True)
+    assert (plain.obs_size, with_goal.obs_size) == (31, 34)
+    qpos = np.asarray(plain.initial_qpos(jnp.array([1.30, 0.80])))
+    targets = np.array([[1.2, 0.7, 0.425], [1.4, 0.8, 0.6]])
+    a = np.asarray(plain.observation(_state(plain, qpos, targets, target_index))["state"])
+    b = np.asarray(with_goal.observation(_state(with_goal, qpos, targets, target_index))["state"])
+    assert b.shape == (34,)
+    np.testing.assert_array_equal(b[:31], a)
+    np.testing.assert_allclose(b[31:], targets[target_index], atol=1e-6)
+
+
+def test_goal_obs_through_envs_make():
+    import envs
+
+    env = envs.make("pickandplace2", engine="c", goal_obs=True)
+    obs, state = env.reset(jax.random.PRNGKey(3))
+    assert obs["state"].shape == (34,) and "goal_obs=True" in repr(env)
+    np.testing.assert_allclose(obs["state"][31:], state.targets[state.target_index])
+    with pytest.raises(ValueError, match="goal_obs='yes'"):
+        envs.make("pickandplace2", engine="c", goal_obs="yes")
+
+
 def test_euler_and_angular_velocity_against_mujoco():
     import mujoco
 
