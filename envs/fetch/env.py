@@ -26,20 +26,21 @@ class FetchEnv:
     """One Fetch task space on MJX. Hashable by identity, so it can be closed over under jit."""
 
     def __init__(self, name: str = "pickandplace", stochastic: bool = False, goal_obs: bool = False):
-        from mujoco import mjx
-
         self.core = C.core_for(name, goal_obs=goal_obs)
         self.task_space = self.core.task_space
         self.stochastic = bool(stochastic)
         self.mj_model = M.load_model()
+        self._init_engine()
+
+    def _init_engine(self) -> None:
+        from mujoco import mjx
+
         self.mjx_model = mjx.put_model(self.mj_model, impl="jax")  # the pure-JAX MJX backend, on any device
         self._data0 = mjx.make_data(self.mjx_model)
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.task_space.name!r}, stochastic={self.stochastic}{self._repr_extra()})"
-
-    def _repr_extra(self) -> str:
-        return ", goal_obs=True" if self.core.goal_obs else ""
+        goal = ", goal_obs=True" if self.core.goal_obs else ""
+        return f"{type(self).__name__}({self.task_space.name!r}, stochastic={self.stochastic}{goal})"
 
     @property
     def default_params(self) -> C.FetchParams:

@@ -113,13 +113,7 @@ class HostFetchEnv(FetchEnv):
 
     engine = "c"
 
-    def __init__(self, name: str = "pickandplace", stochastic: bool = False, goal_obs: bool = False):
-        import mujoco  # noqa: F401  (fail here, not inside a trace, when MuJoCo is missing)
-
-        self.core = C.core_for(name, goal_obs=goal_obs)
-        self.task_space = self.core.task_space
-        self.stochastic = bool(stochastic)
-        self.mj_model = M.load_model()
+    def _init_engine(self) -> None:
         if self.mj_model.na != 0:
             raise ValueError("the C-engine env carries qpos, qvel and warm start only: "
                              "the model must have no activations")
