@@ -113,25 +113,40 @@ def test_unknown_engine_is_a_clear_error():
         envs.make("pickandplace", engine="warp")
 
 
-def test_training_on_the_c_engine_runs_and_repeats(tmp_path):
-    """`env_kwargs.engine=c` through experiments.run; the host callback keeps runs reproducible."""
+def test_training_on_the_c_engine_repeats_bit_for_bit():
+    """The same key twice through one compiled PPO program on the C engine: the host callback has no
+    hidden state (each call restarts MjData from the carried state), so every metric repeats."""
+    from mrbt_jax import ppo
+    from mrbt_jax.spec import load_spec, shipped_spec_path
+    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+
+    env = AutoReset(MRBTWrapper(envs.make("pickandplace2", stochastic=True, engine="c"),
+                                load_spec(shipped_spec_path("pickandplace2")), "mrbt"))
+    cfg = ppo.make_config("fast", total_steps=2 * 2048, num_envs=4, num_steps=512, minibatch_size=512)
+    train = jax.jit(ppo.make_train(cfg, env))
+    (rs, m), (rs2, m2) = train(jax.random.key(0)), train(jax.random.key(0))
+    assert int(np.asarray(m["episodes"]).sum()) >= 2 * 4 * 512 // C.MAX_STEPS - 4  # episodes really ran
+    for k in m:
+        np.testing.assert_array_equal(np.asarray(m[k]), np.asarray(m2[k]), err_msg=k)
+    jax.tree.map(np.testing.assert_array_equal, rs.params, rs2.params)
+
+
+def test_training_on_the_c_engine_through_the_cli(tmp_path):
+    """`env_kwargs.engine=c` through experiments.run, and the failure breakdown of the folder it leaves."""
+    from experiments import fetch_outcomes
     from experiments.run import main
 
-    args = ["config=pickandplace2", "env_kwargs.engine=c", "seeds=1", "total_steps=4096", "ppo.num_envs=4",
-            "ppo.num_steps=512", "ppo.minibatch_size=512", "eval_episodes=4", "progress=false", f"out={tmp_path}"]
-    first, second = main(args + ["name=a"]), main(args + ["name=b"])
-    metrics = (first / "metrics.csv").read_text()
-    assert len(metrics.splitlines()) == 1 + 4096 // 2048 and metrics == (second / "metrics.csv").read_text()
-    assert (first / "final_eval.json").read_text() == (second / "final_eval.json").read_text()
-
-    from experiments import fetch_outcomes  # the failure breakdown reads the same folder
-
-    report = fetch_outcomes.main([f"run={first}", "episodes=4"])
-    assert (first / "fetch_outcomes.json").is_file() and len(report["runs"]) == 1
-    run = report["runs"][0]
-    assert run["ablation"] == "mrbt" and sum(r["episodes"] for r in run["per_target"].values()) == 4
+    run = main(["config=pickandplace2", "env_kwargs.engine=c", "seeds=1", "total_steps=2048", "ppo.num_envs=4",
+                "ppo.num_steps=512", "ppo.minibatch_size=512", "eval_episodes=2", "progress=false",
+                f"out={tmp_path}", "name=a"])
+    assert len((run / "metrics.csv").read_text().splitlines()) == 1 + 1
+    assert (run / "final_eval.json").is_file()
+    report = fetch_outcomes.main([f"run={run}", "episodes=2"])
+    assert (run / "fetch_outcomes.json").is_file() and len(report["runs"]) == 1
+    outcome = report["runs"][0]
+    assert outcome["ablation"] == "mrbt" and sum(r["episodes"] for r in outcome["per_target"].values()) == 2
     with pytest.raises(SystemExit, match="unknown keys: episode"):
-        fetch_outcomes.main([f"run={first}", "episode=4"])
+        fetch_outcomes.main([f"run={run}", "episode=4"])
     with pytest.raises(SystemExit, match="not a run folder"):
         fetch_outcomes.main([f"run={tmp_path}"])
 
