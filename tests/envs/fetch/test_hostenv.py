@@ -115,7 +115,8 @@ def test_unknown_engine_is_a_clear_error():
 
 def test_training_on_the_c_engine_repeats_bit_for_bit():
     """The same key twice through one compiled PPO program on the C engine: the host callback has no
-    hidden state (each call restarts MjData from the carried state), so every metric repeats."""
+    hidden state (each call restarts MjData from the carried state), so every metric and the
+    evaluation of the trained policy repeat."""
     from mrbt_jax import ppo
     from mrbt_jax.spec import load_spec, shipped_spec_path
     from mrbt_jax.wrappers import AutoReset, MRBTWrapper
@@ -129,6 +130,11 @@ def test_training_on_the_c_engine_repeats_bit_for_bit():
     for k in m:
         np.testing.assert_array_equal(np.asarray(m[k]), np.asarray(m2[k]), err_msg=k)
     jax.tree.map(np.testing.assert_array_equal, rs.params, rs2.params)
+    evaluate = jax.jit(ppo.make_trainer(cfg, env).evaluate, static_argnums=(3, 4, 5))
+    first, again = (evaluate(rs.params, jax.random.key(1), None, 2, C.MAX_STEPS, False) for _ in range(2))
+    assert int(first["unfinished"]) == 0  # both episodes ended within the step limit
+    for k in first:
+        np.testing.assert_array_equal(np.asarray(first[k]), np.asarray(again[k]), err_msg=k)
 
 
 def test_training_on_the_c_engine_through_the_cli(tmp_path):
