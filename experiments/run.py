@@ -157,8 +157,7 @@ def main(argv: list[str] | None = None) -> Path:
     done, metrics = (found[0] if found else 0), None
     nu, spu = pcfg.num_updates, pcfg.steps_per_update
     chunk = chunk_size(nu, cfg["checkpoints"])
-    eval_keys = jax.numpy.stack([jax.random.key(cfg["seed"] + 100_000 + s) for _ in study.ablations
-                                 for s in range(seeds)])
+    eval_keys = jax.numpy.stack([jax.random.key(s + 100_000) for _ in study.ablations for s in study.seed_values()])
     eval_fn = study.eval_fn(cfg["eval_episodes"], bool(cfg["eval_greedy"]))
     # Compile the first training chunk and the final evaluation in background threads while the
     # runs initialise (or restore): XLA releases the GIL while it compiles, so on a GPU host the

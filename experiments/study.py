@@ -1,7 +1,8 @@
 """One experiment = (ablations x seeds) PPO runs batched into one vmapped, jitted program.
 
 Used by experiments.run (training) and experiments.evaluate (replay). Run r of the batch is
-ablation `r // seeds`, seed `r % seeds`; every ablation sees the same PRNG key per seed.
+ablation `r // seeds`, seed slot `r % seeds` (PRNG seed: config `seed` + slot, the seed the output
+files name); every ablation sees the same PRNG key per seed.
 """
 
 from __future__ import annotations
@@ -92,12 +93,16 @@ class Study:
     def num_runs(self) -> int:
         return len(self.ablations) * self.seeds
 
+    def seed_values(self) -> list[int]:
+        """The PRNG seed of each seed slot: config `seed` + i, so that a run with seed=1 seeds=1 is
+        labelled seed 1 and its files can be joined with those of a seed=0 run."""
+        return [self.cfg["seed"] + s for s in range(self.seeds)]
+
     def run_labels(self) -> list[tuple[str, int]]:
-        return [(a, s) for a in self.ablations for s in range(self.seeds)]
+        return [(a, s) for a in self.ablations for s in self.seed_values()]
 
     def keys(self) -> jax.Array:
-        per_seed = [jax.random.key(self.cfg["seed"] + s) for s in range(self.seeds)]
-        return jnp.stack([per_seed[s] for _ in self.ablations for s in range(self.seeds)])
+        return jnp.stack([jax.random.key(s) for _ in self.ablations for s in self.seed_values()])
 
     @property
     def eval_max_steps(self) -> int:

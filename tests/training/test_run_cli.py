@@ -57,3 +57,34 @@ def test_resume_continues_bit_identically(tmp_path):
     resumed = main([f"resume={part}", "progress=false"])
     assert (resumed / "metrics.csv").read_text() == (full / "metrics.csv").read_text()
     assert (resumed / "final_eval.json").read_text() == (full / "final_eval.json").read_text()
+
+
+def test_output_files_name_the_prng_seed(tmp_path):
+    """seed=s seeds=n labels its runs s..s+n-1 (the PRNG seeds), so run folders of separate seeds
+    join; each label's training key is the key of that seed."""
+    import csv
+    import json
+
+    import jax
+
+    from experiments.study import build_study
+
+    spec = tmp_path / "spec.yaml"
+    import yaml
+
+    from tests.training.toy_envs import corridor_spec
+    spec.write_text(yaml.safe_dump(corridor_spec(7)))
+    cfg = resolve_config(TOY + [f"spec={spec}", "ablation=all", "seed=5"])
+    study = build_study(cfg, 2)
+    labels = study.run_labels()
+    assert labels == [(a, s) for a in ("task", "procedure", "rbt", "mrbt") for s in (5, 6)]
+    keys = jax.random.key_data(study.keys())
+    for i, (_, s) in enumerate(labels):
+        assert (keys[i] == jax.random.key_data(jax.random.key(s))).all()
+
+    run = main(TOY + [f"spec={spec}", "seed=5", "seeds=2", "total_steps=4096", "checkpoints=1",
+                      f"out={tmp_path}", "name=s5"])
+    with open(run / "metrics.csv") as f:
+        assert {(r["ablation"], r["seed"]) for r in csv.DictReader(f)} == {("mrbt", "5"), ("mrbt", "6")}
+    final = json.loads((run / "final_eval.json").read_text())
+    assert [r["seed"] for r in final["per_run"]] == [5, 6]
