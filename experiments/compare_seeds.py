@@ -63,6 +63,8 @@ def load_runs(folder: Path, ablation: str | None, parts: int, last: int) -> list
     with open(metrics, newline="") as f:
         for r in csv.DictReader(f):
             by_run.setdefault((r["ablation"], int(r["seed"])), []).append(r)
+    if not by_run:
+        raise SystemExit(f"error: {metrics} has no training windows")
     if ablation is not None and not any(a == ablation for a, _ in by_run):
         have = sorted({a for a, _ in by_run})
         raise SystemExit(f"error: {folder} has no runs of ablation {ablation!r} (it has {', '.join(have)})")

@@ -108,6 +108,9 @@ def test_bad_arguments_are_named(argv, message):
 def test_bad_folders_are_named(tmp_path):
     with pytest.raises(SystemExit, match="no metrics.csv"):
         main([f"a={tmp_path}", f"b={tmp_path}"])
+    _folder(tmp_path / "empty", [])
+    with pytest.raises(SystemExit, match="has no training windows"):
+        main([f"a={tmp_path / 'empty'}", f"b={tmp_path / 'empty'}"])
     f = _folder(tmp_path / "f", [_rows(WINDOWS, "mrbt", 0)])
     with pytest.raises(SystemExit, match=r"no runs of ablation 'rbt' \(it has mrbt\)"):
         main([f"a={f}", f"b={f}", "ablation_b=rbt"])
