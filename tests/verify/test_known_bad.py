@@ -27,10 +27,16 @@ def test_lockedroom_door_open_without_occlusion_fails_maximal_reward():
     assert cx is not None and cx["steps"][-1]["goal"]
     t, t1 = cx["violation"]["steps"]
     assert cx["steps"][t]["labels"]["psi_0"] and not cx["steps"][t1]["labels"]["psi_0"]
-    # the regression is the occlusion: the agent stands in the key-room doorway at t+1
+    # An open door stops reading OPEN in two ways: the agent stands in the doorway (the door is
+    # occluded, -1: what the shipped spec's `missing(...)` covers) or toggles it shut (CLOSED = 1).
+    # Both are real regressions; which one Z3's example shows depends on the solver's history in the
+    # process (run alone it shows the occlusion; once, late in the full suite, a door reading CLOSED),
+    # so accept either, the second only after a toggle.
     colour = cx["task"]["room_color"]
     ci = ["red", "green", "blue", "purple", "yellow", "grey"].index(colour)
-    assert cx["steps"][t1]["predicates"]["door_state"][ci] == -1
+    before, after = (cx["steps"][s]["predicates"]["door_state"][ci] for s in (t, t1))
+    assert before == 0
+    assert after == -1 or (after == 1 and cx["steps"][t]["action"] == "toggle"), (after, cx["steps"][t]["action"])
     assert "door_state[task.room_color] == OPEN" in r.debug_prompt and "Grid at step" in r.debug_prompt
 
 
