@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import yaml
 
+from envs.minigrid.constants import CLOSED, OPEN
+from envs.minigrid.schema import COLORS
 from mrbt_jax.spec import load_spec
 from verify import VerifyConfig, verify_spec
 
@@ -28,15 +30,15 @@ def test_lockedroom_door_open_without_occlusion_fails_maximal_reward():
     t, t1 = cx["violation"]["steps"]
     assert cx["steps"][t]["labels"]["psi_0"] and not cx["steps"][t1]["labels"]["psi_0"]
     # An open door stops reading OPEN in two ways: the agent stands in the doorway (the door is
-    # occluded, -1: what the shipped spec's `missing(...)` covers) or toggles it shut (CLOSED = 1).
+    # occluded, -1: what the shipped spec's `missing(...)` covers) or toggles it shut (CLOSED).
     # Both are real regressions; which one Z3's example shows depends on the solver's history in the
     # process (run alone it shows the occlusion; once, late in the full suite, a door reading CLOSED),
     # so accept either, the second only after a toggle.
     colour = cx["task"]["room_color"]
-    ci = ["red", "green", "blue", "purple", "yellow", "grey"].index(colour)
+    ci = list(COLORS).index(colour)
     before, after = (cx["steps"][s]["predicates"]["door_state"][ci] for s in (t, t1))
-    assert before == 0
-    assert after == -1 or (after == 1 and cx["steps"][t]["action"] == "toggle"), (after, cx["steps"][t]["action"])
+    assert before == OPEN
+    assert after == -1 or (after == CLOSED and cx["steps"][t]["action"] == "toggle"), (after, cx["steps"][t]["action"])
     assert "door_state[task.room_color] == OPEN" in r.debug_prompt and "Grid at step" in r.debug_prompt
 
 
