@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     resolved = {"config": {k: v for k, v in cfg.items() if k != "resume"}, "seeds": seeds, "device": device,
                 "ablations": list(study.ablations), "ppo": dataclasses.asdict(pcfg), "spec": study.spec_path,
-                "jax": jax.__version__, "placement": placement}
+                "jax": jax.__version__, "placement": placement, "engine": getattr(study.base_env, "engine", None)}
     if cfg["resume"] is None and primary:
         (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
     print(f"run folder {run_dir}  device {device}  ablations {','.join(study.ablations)}  seeds {seeds}  "
@@ -233,7 +233,8 @@ def main(argv: list[str] | None = None) -> Path:
     to_80 = {a: None if at is None else {
         "env_steps": at, "train_wall_s_est": round(at / (nu * spu) * train_s, 1) if train_s else None}
         for a, at in first_reach(run_dir / "metrics.csv", 0.8, smooth=10, min_episodes=pcfg.num_envs).items()}
-    summary = {"device": device, "placement": placement, "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
+    summary = {"device": device, "engine": getattr(study.base_env, "engine", None), "placement": placement,
+               "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
                "compile_s": round(compile_s, 2), "train_s": round(train_s, 2),
                "env_steps_per_s": round(steps_trained / train_s, 1) if train_s else None,
                "eval_s": round(eval_s, 2), "wall_s": round(time.perf_counter() - t_start, 2),

@@ -154,7 +154,9 @@ class Study:
 
 def mission_vocab_of(env) -> int | None:
     codec = getattr(env, "codec", None)
-    return len(codec.vocab) if codec is not None and hasattr(codec, "vocab") else None
+    if codec is not None and hasattr(codec, "vocab"):
+        return len(codec.vocab)
+    return getattr(env, "mission_vocab", None)
 
 
 def study_mesh(cfg: dict, seeds: int):

@@ -79,6 +79,15 @@ class _MissionEmbedding(nn.Module):
         return emb.reshape(*tokens.shape[:-1], -1)
 
 
+def _mission_features(tokens, vocab: int, encoding: str, dtype):
+    """Mission word ids -> a flat feature vector: the flattened one-hot words (the original's
+    extractor flattens its one-hot MultiDiscrete mission) or a learned embedding per word."""
+    if encoding == "onehot":
+        # one_hot rather than a gather: an out-of-range id gives zeros, not NaN (run.py checks it)
+        return jax.nn.one_hot(tokens, vocab, dtype=dtype).reshape(*tokens.shape[:-1], -1)
+    return _MissionEmbedding(vocab, dtype=dtype)(tokens)
+
+
 class Conv2x2(nn.Module):
     """A 2x2 VALID convolution written as "4 shifted views -> Dense" (im2col).
 
@@ -104,6 +113,7 @@ class MiniGridActorCritic(nn.Module):
     mission_vocab: int = DEFAULT_MISSION_VOCAB
     hidden: int = 64
     dtype: jnp.dtype = jnp.float32
+    mission_encoding: str = "embedding"
 
     @nn.compact
     def __call__(self, obs: Mapping[str, jax.Array]):
@@ -113,7 +123,7 @@ class MiniGridActorCritic(nn.Module):
             x = nn.relu(Conv2x2(ch, self.dtype)(x))
         feats = [x.reshape(*img.shape[:-3], -1)]
         if "mission" in obs:
-            feats.append(_MissionEmbedding(self.mission_vocab, dtype=self.dtype)(obs["mission"]))
+            feats.append(_mission_features(obs["mission"], self.mission_vocab, self.mission_encoding, self.dtype))
         if "direction" in obs:
             feats.append(jax.nn.one_hot(obs["direction"], 4, dtype=self.dtype))
         h = jnp.concatenate(feats, axis=-1)
@@ -129,12 +139,13 @@ class MLPActorCritic(nn.Module):
     mission_vocab: int = DEFAULT_MISSION_VOCAB
     hidden: int = 128
     dtype: jnp.dtype = jnp.float32
+    mission_encoding: str = "onehot"
 
     @nn.compact
     def __call__(self, obs: Mapping[str, jax.Array]):
         feats = [obs["state"].astype(self.dtype)]
         if "mission" in obs:
-            feats.append(_MissionEmbedding(self.mission_vocab, dtype=self.dtype)(obs["mission"]))
+            feats.append(_mission_features(obs["mission"], self.mission_vocab, self.mission_encoding, self.dtype))
         h = jnp.concatenate(feats, axis=-1)
         logits = _Head(self.hidden, self.num_actions, 0.01, self.dtype, name="actor")(h)
         value = _Head(self.hidden, 1, 1.0, self.dtype, name="critic")(h)[..., 0]
@@ -143,18 +154,24 @@ class MLPActorCritic(nn.Module):
 
 #: computation dtypes a network may run in (`PPOConfig.compute_dtype`)
 COMPUTE_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
+#: mission encodings (`PPOConfig.mission_encoding`); "auto" is each network's default
+MISSION_ENCODINGS = ("auto", "onehot", "embedding")
 
 
 def network_for(obs_example: Mapping[str, jax.Array], num_actions: int,
-                mission_vocab: int = DEFAULT_MISSION_VOCAB, compute_dtype: str = "float32") -> nn.Module:
+                mission_vocab: int = DEFAULT_MISSION_VOCAB, compute_dtype: str = "float32",
+                mission_encoding: str = "auto") -> nn.Module:
     """The paper's network for an observation layout: "image" -> CNN, "state" -> MLP."""
     if compute_dtype not in COMPUTE_DTYPES:
         raise ValueError(f"compute_dtype {compute_dtype!r}; valid: {', '.join(COMPUTE_DTYPES)}")
+    if mission_encoding not in MISSION_ENCODINGS:
+        raise ValueError(f"mission_encoding {mission_encoding!r}; valid: {', '.join(MISSION_ENCODINGS)}")
     dtype = COMPUTE_DTYPES[compute_dtype]
+    encoding = {} if mission_encoding == "auto" else {"mission_encoding": mission_encoding}
     if "image" in obs_example:
-        return MiniGridActorCritic(num_actions, mission_vocab, dtype=dtype)
+        return MiniGridActorCritic(num_actions, mission_vocab, dtype=dtype, **encoding)
     if "state" in obs_example:
-        return MLPActorCritic(num_actions, mission_vocab, dtype=dtype)
+        return MLPActorCritic(num_actions, mission_vocab, dtype=dtype, **encoding)
     raise ValueError(f"no network for observation keys {sorted(obs_example)}: expected 'image' (MiniGrid) "
                      f"or 'state' (Fetch / flat vector)")
 

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from mrbt_jax.networks import COMPUTE_DTYPES, DEFAULT_MISSION_VOCAB, network_for, policy_inputs
+from mrbt_jax.networks import COMPUTE_DTYPES, DEFAULT_MISSION_VOCAB, MISSION_ENCODINGS, network_for, policy_inputs
 from mrbt_jax.sharding import data_size, env_constraint
 from mrbt_jax.wrappers import AutoReset, batch_step_of
 
@@ -57,6 +57,10 @@ class PPOConfig:
     window: int = 2048  # env steps per success-rate window (REFERENCE.md)
     mission_vocab: int = DEFAULT_MISSION_VOCAB
     compute_dtype: str = "float32"  # the network's computation: float32 or bfloat16 (parameters stay float32)
+    # how mission tokens enter the network: "onehot" (flattened one-hot words, as the original's
+    # feature extractor), "embedding" (a learned 8-d vector per word), "auto" (onehot for flat-vector
+    # observations such as Fetch, embedding for MiniGrid images, where the measured results use it)
+    mission_encoding: str = "auto"
 
     @property
     def steps_per_update(self) -> int:
@@ -99,6 +103,8 @@ class PPOConfig:
                 errs.append(f"{name} must be in [0, 1] (got {getattr(self, name)})")
         if self.compute_dtype not in COMPUTE_DTYPES:
             errs.append(f"compute_dtype must be one of {', '.join(COMPUTE_DTYPES)} (got {self.compute_dtype!r})")
+        if self.mission_encoding not in MISSION_ENCODINGS:
+            errs.append(f"mission_encoding must be one of {', '.join(MISSION_ENCODINGS)} (got {self.mission_encoding!r})")
         if not errs:
             if self.steps_per_update % self.minibatch_size:
                 errs.append(f"num_envs*num_steps = {self.steps_per_update} is not a multiple of "
@@ -119,8 +125,11 @@ class PPOConfig:
 #: update, minibatch 64, 10 epochs). `fast`: the same losses and constants with 32 parallel envs
 #: x 64 steps (still 2048 steps per update, so one success-rate window per update), 4 minibatches
 #: of 512 and 4 epochs: 20x fewer gradient steps, meant for throughput on CPU and GPU.
+#: `paper_vec`: the paper's update (2048 samples, minibatch 64, 10 epochs: 320 gradient steps per
+#: update) collected by 32 envs x 64 steps; what the Fetch configs train with.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": dict(num_envs=1, num_steps=2048, minibatch_size=64, update_epochs=10),
+    "paper_vec": dict(num_envs=32, num_steps=64, minibatch_size=64, update_epochs=10),
     "fast": dict(num_envs=32, num_steps=64, minibatch_size=512, update_epochs=4),
 }
 
@@ -284,7 +293,7 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
 
     # the network is chosen from the observation layout of one reset
     obs_shape = jax.eval_shape(lambda k: env.reset(k, env.default_params)[0], jax.random.key(0))
-    network = network_for(obs_shape, A, config.mission_vocab, config.compute_dtype)
+    network = network_for(obs_shape, A, config.mission_vocab, config.compute_dtype, config.mission_encoding)
 
     def init(key, env_params=None):
         env_params = env.default_params if env_params is None else env_params

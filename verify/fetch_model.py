@@ -241,9 +241,9 @@ class FetchModel:
               s0.b[1] >= R(HOME[1] - r), s0.b[1] <= R(HOME[1] + r), s0.b[2] == R(REST_Z)]
         gxy = C.MIN_BLOCK_GRIP_DIST / math.sqrt(2)  # inscribed square of the excluded disc
         c.append(z3.Or(rabs(s0.b[0] - R(HOME[0])) >= R(gxy), rabs(s0.b[1] - R(HOME[1])) >= R(gxy)))
-        bt = C.MIN_BLOCK_TARGET_DIST / math.sqrt(3)  # inscribed cube of the excluded ball
+        bt = C.MIN_BLOCK_TARGET_DIST / math.sqrt(2)  # inscribed square of the excluded disc (xy)
         for tg in self.targets:
-            c.append(z3.Or([rabs(s0.b[i] - tg[i]) >= R(bt) for i in range(3)]))
+            c.append(z3.Or([rabs(s0.b[i] - tg[i]) >= R(bt) for i in range(2)]))
         return c
 
     def _transitions(self, live_step=None) -> list:

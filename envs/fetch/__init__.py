@@ -21,16 +21,30 @@ GRIP_STEP: float = _GRIP["grip_step"]
 GRIP_FIRST_STEP: float = _GRIP["first_move_min"]
 
 
-ENGINES = ("mjx", "c")
+ENGINES = ("auto", "mjx", "c")
 
 
-def make(name: str, stochastic: bool = False, engine: str = "mjx", goal_obs: bool = False):
+def resolve_engine(engine: str) -> str:
+    """"auto": MJX where JAX has an accelerator, the C engine on a CPU (where MJX runs about
+    1,000x slower than the C engine for this scene)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine={engine!r}: expected one of {', '.join(ENGINES)}")
+    if engine != "auto":
+        return engine
+    import jax
+
+    return "c" if jax.default_backend() == "cpu" else "mjx"
+
+
+def make(name: str, stochastic: bool = False, engine: str = "auto", goal_obs: bool = False):
     """The environment of a Fetch task space (pickandplace | pickandplace2): on MJX (`engine="mjx"`,
-    for accelerators) or on MuJoCo's C engine through a host callback (`engine="c"`, for CPUs).
+    for accelerators), on MuJoCo's C engine through a host callback (`engine="c"`, for CPUs), or
+    whichever suits the default JAX backend (`engine="auto"`).
     `goal_obs=True` appends the mission target's position to the observation (3 values; a
     deviation from the paper's layout, for PickAndPlace2's mission-conditioning study)."""
     if not isinstance(goal_obs, bool):
         raise ValueError(f"goal_obs={goal_obs!r}: expected true or false")
+    engine = resolve_engine(engine)
     if engine == "mjx":
         from envs.fetch.env import FetchEnv
 
@@ -39,14 +53,14 @@ def make(name: str, stochastic: bool = False, engine: str = "mjx", goal_obs: boo
         from envs.fetch.hostenv import HostFetchEnv
 
         return HostFetchEnv(name, stochastic=stochastic, goal_obs=goal_obs)
-    raise ValueError(f"engine={engine!r}: expected one of {', '.join(ENGINES)}")
+    raise AssertionError(engine)
 
 
 def _register():
     from envs.registry import register_env
 
     for name in ("pickandplace", "pickandplace2"):
-        register_env(name, lambda stochastic=False, engine="mjx", goal_obs=False, _name=name:
+        register_env(name, lambda stochastic=False, engine="auto", goal_obs=False, _name=name:
                      make(_name, stochastic=stochastic, engine=engine, goal_obs=goal_obs))
 
 

@@ -55,7 +55,9 @@ SAMPLE_RANGE = 0.15  # block and targets are sampled within +-0.15 of the initia
 TARGET_LIFT_PROB = 0.5
 TARGET_LIFT_MAX = 0.45
 MIN_BLOCK_GRIP_DIST = 0.1  # in the xy plane, as Fetch
-MIN_BLOCK_TARGET_DIST = 0.1  # 3-D; > sqrt(3) * 0.05, so no episode starts solved
+# in the xy plane, as the original (fetch_pickandplace_env.py, _reset_sim); > sqrt(2) * 0.05, so no
+# episode starts solved
+MIN_BLOCK_TARGET_DIST = 0.1
 HIDDEN_MARKER = np.array([1.30, 0.75, -1.0], np.float32)  # unused target marker, below the floor
 
 #: block_held geometry (see the predicate's doc in schema.py)
@@ -161,9 +163,8 @@ class FetchCore:
             return home[:2] + jax.random.uniform(k, (2,), minval=-SAMPLE_RANGE, maxval=SAMPLE_RANGE)
 
         def bad(xy):
-            block = jnp.concatenate([xy, jnp.array([BLOCK_REST_Z])])
             near_grip = jnp.linalg.norm(xy - home[:2]) < MIN_BLOCK_GRIP_DIST
-            near_target = jnp.any(jnp.linalg.norm(targets - block, axis=-1) < MIN_BLOCK_TARGET_DIST)
+            near_target = jnp.any(jnp.linalg.norm(targets[:, :2] - xy, axis=-1) < MIN_BLOCK_TARGET_DIST)
             return near_grip | near_target
 
         def body(carry):

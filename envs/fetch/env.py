@@ -25,6 +25,8 @@ def mjx_substeps(mx, data, mocap_pos, ctrl):
 class FetchEnv:
     """One Fetch task space on MJX. Hashable by identity, so it can be closed over under jit."""
 
+    engine = "mjx"
+
     def __init__(self, name: str = "pickandplace", stochastic: bool = False, goal_obs: bool = False):
         self.core = C.core_for(name, goal_obs=goal_obs)
         self.task_space = self.core.task_space
@@ -45,6 +47,11 @@ class FetchEnv:
     @property
     def default_params(self) -> C.FetchParams:
         return C.FetchParams(max_steps=C.MAX_STEPS, open_prob=C.STOCHASTIC_OPEN_PROB if self.stochastic else 0.0)
+
+    @property
+    def mission_vocab(self) -> int:
+        """Number of mission word ids (pad included): the width of one one-hot mission word."""
+        return len(C.MISSION_VOCAB)
 
     @property
     def num_actions(self) -> int:

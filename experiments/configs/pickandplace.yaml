@@ -1,4 +1,4 @@
-# Fetch PickAndPlace (MJX), 100 steps per episode (k=2 subtasks); deterministic dynamics.
+# Fetch PickAndPlace (MJX on an accelerator, the C engine on a CPU), 100 steps per episode (k=2 subtasks); deterministic dynamics.
 # The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/pickandplace.yaml.
 env: pickandplace
 stochastic: false
@@ -7,4 +7,4 @@ ablation: mrbt
 seeds: auto        # gpu_seeds on an accelerator, cpu_seeds on the CPU
 gpu_seeds: 4
 cpu_seeds: 1
-preset: fast
+preset: paper_vec  # the paper's update: 2,048 samples, minibatch 64, 10 epochs (mrbt_jax/ppo.py PRESETS)

@@ -43,8 +43,8 @@ def test_sampling_follows_fetch_rules(name):
     assert np.all(np.abs(targets[..., :2] - home[:2]) <= C.SAMPLE_RANGE + 1e-6)
     assert np.all(np.abs(block_xy - home[:2]) <= C.SAMPLE_RANGE + 1e-6)
     assert np.all(np.linalg.norm(block_xy - home[:2], axis=-1) >= C.MIN_BLOCK_GRIP_DIST)
-    block = np.concatenate([block_xy, np.full((4000, 1), C.BLOCK_REST_Z)], -1)
-    assert np.all(np.linalg.norm(targets - block[:, None], axis=-1) >= C.MIN_BLOCK_TARGET_DIST)
+    # horizontal distance, as the original's _reset_sim (a lifted target may hang above the block's disc)
+    assert np.all(np.linalg.norm(targets[..., :2] - block_xy[:, None], axis=-1) >= C.MIN_BLOCK_TARGET_DIST)
     lifted = targets[..., 2] > C.BLOCK_REST_Z + 1e-6
     assert abs(lifted.mean() - 0.5) < 0.03  # 4000 draws: 4 sigma
     assert np.all(targets[..., 2] <= C.BLOCK_REST_Z + C.TARGET_LIFT_MAX + 1e-6)

@@ -109,7 +109,7 @@ def test_expert_solves_episodes_under_jit_vmap_scan():
 
 
 def test_unknown_engine_is_a_clear_error():
-    with pytest.raises(ValueError, match="engine='warp'.*mjx, c"):
+    with pytest.raises(ValueError, match="engine='warp'.*auto, mjx, c"):
         envs.make("pickandplace", engine="warp")
 
 
