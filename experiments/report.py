@@ -5,6 +5,7 @@ figures and tables of the docs drawn from those two files alone.
     python -m experiments.report add=<dir>/<name> command="config=... ..."   # loose <name>.summary.json files
     python -m experiments.report figures=docs/figures [data=docs/results]
     python -m experiments.report tables=print|<file.md> [data=docs/results]
+    python -m experiments.report docs=README.md,docs/results.md   # refill their generated tables
 
 `add=` converts run folders of experiments.run (config.yaml, metrics.csv, final_eval.json,
 summary.json, optionally fetch_outcomes.json) into rows of `<data>/runs.csv`, one per (run folder,
@@ -31,6 +32,9 @@ Definitions (the same as experiments.run and experiments.compare_seeds):
 Curves are thinned to at most MAX_CURVE_POINTS points per run by pooling consecutive windows
 (episode and success counts summed, mean return weighted by ended episodes, entropy averaged).
 
+`docs=` rewrites, in each file, every block between `<!-- report:NAME -->` and
+`<!-- /report:NAME -->` with table NAME (headline, readme, variants, outcomes, per_seed).
+
 Rounding everywhere: half away from zero at 2 decimals, on the exact decimal value
 (`rounded`); spreads are min-max over seeds.
 """
@@ -42,6 +46,7 @@ import datetime as dt
 import gzip
 import io
 import math
+import re
 import shlex
 import subprocess
 import sys
@@ -51,9 +56,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-KEYS = ("add", "command", "data", "figures", "tables")
+KEYS = ("add", "command", "data", "docs", "figures", "tables")
 USAGE = ("usage: python -m experiments.report add=<run folder>[,<run folder>...] [command=\"<run args>\"] "
-         "| figures=<dir> | tables=print|<file.md>  [data=docs/results]")
+         "| figures=<dir> | tables=print|<file.md> | docs=<file.md>[,...]  [data=docs/results]")
 DEFAULT_DATA = Path("docs/results")
 MAX_CURVE_POINTS = 250
 METRICS_WINDOW = 2048  # env steps per training window of metrics.csv (ppo.window)
@@ -533,7 +538,7 @@ def readme_table(rows: list[dict]) -> str:
 
 def setting_text(row: dict) -> str:
     """How a run was made, in a few words (what separates it from the others of its task space)."""
-    parts = [row["engine"] if row["engine"] != "minigrid" else "MiniGrid",
+    parts = [{"minigrid": "MiniGrid", "c": "C engine", "mjx": "MJX"}.get(row["engine"], row["engine"]),
              f"{row['num_envs']} x {row['num_steps']} steps, mb {row['minibatch_size']} x {row['update_epochs']} ep",
              f"{int(row['total_steps']) / 1e6:g}M steps"]
     if row["spec"] not in (row["task_space"], ""):
@@ -543,7 +548,8 @@ def setting_text(row: dict) -> str:
     if is_true(row["goal_obs"]):
         overrides.append("goal_obs")
     # runs batched in one program differ on a GPU from the same runs batched otherwise
-    return ", ".join(parts + overrides) + f" ({row['device']}, {row['runs_in_program']} runs per program)"
+    runs = int(row["runs_in_program"] or 0)
+    return ", ".join(parts + overrides) + f" ({row['device']}, {runs} run{'' if runs == 1 else 's'} per program)"
 
 
 def settings_table(rows: list[dict]) -> str:
@@ -566,12 +572,81 @@ def settings_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def ablation_cell(cell: list[dict], column: str = "final_eval_success") -> str:
+    s = seed_stats(cell, column)
+    if not s["n"]:
+        return ""
+    spread = f", {rounded(s['min'])}-{rounded(s['max'])}" if s["n"] > 1 else ""
+    return f"{rounded(s['mean'])} ({s['n']}{spread})"
+
+
+def settings_groups(rows: list[dict]) -> dict[tuple, dict[str, list[dict]]]:
+    """{(task space index, stochastic, setting): {ablation: rows}} of runs outside the headline."""
+    in_headline = {id(r) for cell in headline_rows(rows).values() for r in cell}
+    groups: dict[tuple, dict[str, list[dict]]] = {}
+    for r in rows:
+        if id(r) in in_headline or headline_line(r) is not None:
+            continue
+        key = (TASK_SPACES.index(r["task_space"]), is_true(r["stochastic"]), setting_text(r))
+        groups.setdefault(key, {}).setdefault(r["ablation"], []).append(r)
+    return groups
+
+
+def variants_table(rows: list[dict]) -> str:
+    """Markdown, one line per other setting: final mean (seeds, min-max) per ablation."""
+    out = ["| task space | dynamics | setting | Task | Procedure | RBT | MRBT | run folders |",
+           "|---|---|---|---|---|---|---|---|"]
+    for (ts, stochastic, setting), by_ablation in sorted(settings_groups(rows).items()):
+        cells = [ablation_cell(by_ablation.get(a, [])) for a in ABLATIONS]
+        folders = sorted({r["run_id"] for cell in by_ablation.values() for r in cell})
+        out.append(f"| {TASK_SPACE_NAMES[TASK_SPACES[ts]]} | {'stochastic' if stochastic else 'deterministic'} | "
+                   f"{setting} | {' | '.join(cells)} | {len(folders)} |")
+    return "\n".join(out)
+
+
+def outcomes_table(rows: list[dict]) -> str:
+    """Markdown: Fetch outcomes over fresh episodes (experiments.fetch_outcomes), mean over seeds."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r.get("outcome_episodes"):
+            key = (TASK_SPACES.index(r["task_space"]), is_true(r["stochastic"]), setting_text(r),
+                   ABLATIONS.index(r["ablation"]))
+            groups.setdefault(key, []).append(r)
+    out = ["| task space | dynamics | setting | ablation | seeds | success | block held | at the other target |",
+           "|---|---|---|---|---|---|---|---|"]
+    for (ts, stochastic, setting, ab), cell in sorted(groups.items()):
+        stats = [seed_stats(cell, c) for c in ("outcome_success", "outcome_held", "outcome_at_other_target")]
+        other = rounded(stats[2]["mean"]) if TASK_SPACES[ts] == "pickandplace2" else "(one target)"
+        out.append(f"| {TASK_SPACE_NAMES[TASK_SPACES[ts]]} | {'stochastic' if stochastic else 'deterministic'} | "
+                   f"{setting} | {ABLATION_NAMES[ABLATIONS[ab]]} | {len(cell)} | {rounded(stats[0]['mean'])} | "
+                   f"{rounded(stats[1]['mean'])} | {other} |")
+    return "\n".join(out)
+
+
+TABLES = {"headline": headline_table, "readme": readme_table, "variants": variants_table,
+          "outcomes": outcomes_table, "per_seed": settings_table}
+BLOCK = re.compile(r"(<!-- report:(\w+) -->\n)(.*?)(<!-- /report:\2 -->)", re.S)
+
+
+def fill_blocks(text: str, rows: list[dict], origin: str) -> str:
+    """Replaces each `<!-- report:NAME -->...<!-- /report:NAME -->` block by table NAME."""
+    def table(match):
+        name = match.group(2)
+        if name not in TABLES:
+            raise ReportError(f"{origin}: unknown table {name!r}; tables: {', '.join(TABLES)}")
+        return f"{match.group(1)}{TABLES[name](rows)}\n{match.group(4)}"
+
+    return BLOCK.sub(table, text)
+
+
 def all_tables(rows: list[dict]) -> str:
     return "\n\n".join([
         "<!-- generated by `python -m experiments.report tables=...` from docs/results/runs.csv -->",
         "## Headline: final evaluation success\n\n" + headline_table(rows),
         "## README table\n\n" + readme_table(rows),
-        "## Every setting\n\n" + settings_table(rows)]) + "\n"
+        "## Other settings: final evaluation success, mean (seeds, min-max)\n\n" + variants_table(rows),
+        "## Fetch outcomes\n\n" + outcomes_table(rows),
+        "## Every setting, per seed\n\n" + settings_table(rows)]) + "\n"
 
 
 # -- figures -------------------------------------------------------------------------------------
@@ -752,7 +827,7 @@ def run(args: dict[str, str]) -> None:
         if not paths:
             raise ReportError(f"add= names no run folder\n{USAGE}")
         add_runs(data, paths, args.get("command"))
-    if "figures" not in args and "tables" not in args:
+    if not {"figures", "tables", "docs"} & set(args):
         return
     rows = read_table(data / "runs.csv")
     if not rows:
@@ -764,6 +839,15 @@ def run(args: dict[str, str]) -> None:
         else:
             Path(args["tables"]).write_text(text)
             print(f"wrote {args['tables']}")
+    for name in [d for d in args.get("docs", "").split(",") if d]:
+        path = Path(name)
+        if not path.is_file():
+            raise ReportError(f"docs={name}: no such file")
+        text = path.read_text()
+        filled = fill_blocks(text, rows, name)
+        if filled != text:
+            path.write_text(filled)
+        print(f"{name}: {len(BLOCK.findall(text))} tables {'updated' if filled != text else 'unchanged'}")
     if "figures" in args:
         for path in draw_figures(rows, read_table(data / "curves.csv.gz"), Path(args["figures"])):
             print(f"wrote {path}")

@@ -134,7 +134,7 @@ def error_line(capsys, argv) -> str:
 def test_bad_input_is_a_one_line_error(tmp_path, capsys):
     assert error_line(capsys, []).startswith("usage: python -m experiments.report")
     assert error_line(capsys, ["colour=red"]) == ("error: unknown key 'colour'; valid keys: "
-                                                   "add, command, data, figures, tables")
+                                                   "add, command, data, docs, figures, tables")
     missing = tmp_path / "nope"
     assert error_line(capsys, [f"add={missing}", f"data={tmp_path}"]) == f"error: {missing}: no such folder"
     (tmp_path / "empty").mkdir()
@@ -143,3 +143,16 @@ def test_bad_input_is_a_one_line_error(tmp_path, capsys):
     assert error_line(capsys, ["figures=x", f"data={tmp_path / 'none'}"]).startswith(
         f"error: {tmp_path / 'none' / 'runs.csv'}: no runs")
     assert not (tmp_path / "runs.csv").exists()  # nothing written by a failed add=
+
+
+def test_docs_blocks_are_refilled_in_place(tmp_path):
+    data = tmp_path / "data"
+    report.add_runs(data, [make_run_folder(tmp_path / "run-a")], None)
+    page = tmp_path / "page.md"
+    page.write_text("intro\n<!-- report:headline -->\nold table\n<!-- /report:headline -->\nend\n")
+    report.main([f"data={data}", f"docs={page}"])
+    text = page.read_text()
+    assert text.startswith("intro\n<!-- report:headline -->\n| task space |") and text.endswith(
+        "<!-- /report:headline -->\nend\n") and "old table" not in text
+    report.main([f"data={data}", f"docs={page}"])
+    assert page.read_text() == text
