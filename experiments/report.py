@@ -495,8 +495,8 @@ def devices_of(rows: list[dict]) -> str:
 
 def headline_table(rows: list[dict]) -> str:
     """Markdown: task space x dynamics x ablation, final evaluation mean, min-max, seeds, finals."""
-    out = ["| task space | dynamics | setting | ablation | mean | min-max | seeds | per-seed finals | paper's claim |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = ["| task space | dynamics | setting | ablation | mean | min-max | seeds | per-seed finals | "
+           "training, last quarter | paper's claim |", "|---|---|---|---|---|---|---|---|---|---|"]
     last = None
     for key, cell in sorted(headline_rows(rows).items(), key=lambda kv: headline_order(kv[0])):
         task_space, stochastic, line, ablation = key
@@ -509,7 +509,8 @@ def headline_table(rows: list[dict]) -> str:
         out.append(f"| {TASK_SPACE_NAMES[task_space] if first else ''} | "
                    f"{dynamics if first else ''} | {setting if first else ''} | "
                    f"{ABLATION_NAMES[ablation]} | {rounded(s['mean'])} | {rounded(s['min'])}-{rounded(s['max'])} | "
-                   f"{s['n']} | {', '.join(rounded(v) for v in s['values'])} | {claim} |")
+                   f"{s['n']} | {', '.join(rounded(v) for v in s['values'])} | "
+                   f"{rounded(seed_stats(cell, 'last_quarter_success')['mean'])} | {claim} |")
     return "\n".join(out)
 
 
@@ -517,7 +518,7 @@ def readme_table(rows: list[dict]) -> str:
     """Markdown, one line per task space: mean final success per ablation, deterministic / stochastic."""
     cells = headline_rows(rows)
     line = {ts: ("paper's masks" if ts in MINIGRID else "C engine") for ts in TASK_SPACES}
-    out = ["| task space (deterministic / stochastic) | Task | Procedure | RBT | MRBT | seeds | where |",
+    out = ["| task space (deterministic / stochastic) | Task | Procedure | RBT | MRBT | seeds per ablation | where |",
            "|---|---|---|---|---|---|---|"]
     for ts in TASK_SPACES:
         means, seeds, where = [], [], set()

@@ -116,7 +116,7 @@ def test_tables_and_figures_come_from_the_two_files(tmp_path):
     data = tmp_path / "data"
     report.add_runs(data, [make_run_folder(tmp_path / "run-a")], None)
     # mean of 0.78 and 0.79 is 0.785: half away from zero gives 0.79 (round() on the float gives 0.78)
-    assert "| MRBT | 0.79 | 0.78-0.79 | 2 | 0.78, 0.79 |" in report.headline_table(rows_of(data))
+    assert "| MRBT | 0.79 | 0.78-0.79 | 2 | 0.78, 0.79 | 0.89 |" in report.headline_table(rows_of(data))
     report.main([f"data={data}", f"figures={tmp_path / 'fig'}", f"tables={tmp_path / 't.md'}"])
     assert all((tmp_path / "fig" / n).stat().st_size > 0 for n in ("minigrid.png", "fetch_cengine.png", "finals.png"))
     assert "| LockedRoom |" in (tmp_path / "t.md").read_text()
