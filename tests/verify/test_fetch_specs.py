@@ -150,6 +150,37 @@ def test_goal_sized_target_proximity_fails_with_counterexample():
     _check_counterexample("pickandplace2", d, r, 1)
 
 
+def _horizontal(a: str, b: str, d: float) -> str:
+    return f"abs({a}[0] - {b}[0]) <= {d} and abs({a}[1] - {b}[1]) <= {d}"
+
+
+def test_originals_grip_near_target_fails_proximity_correctness():
+    """phi_2 = the original's "grip within 0.08 m of the target in x and y": the open fingers push
+    the block into the goal box while the grip stays farther than 0.08 m from the target, which is
+    why the shipped phi_2 tests the block (envs/fetch/README.md, "Fidelity")."""
+    d = _spec("pickandplace")
+    d["subtasks"][1]["proximity"] = _horizontal("grip_pos", "target_pos[GREEN]", 0.08)
+    report = verify_spec(d, VerifyConfig(timeout_s=60.0), checks=[("proximity_correctness", 1)])
+    (r,) = report.results
+    assert r.verdict == "fail", report.table()
+    _check_counterexample("pickandplace", d, r, 1)
+    t = r.counterexample["violation"]["steps"][0]
+    grip = r.counterexample["steps"][t]["predicates"]["grip_pos"]
+    target = r.counterexample["steps"][t]["predicates"]["target_pos"][0]
+    assert max(abs(grip[0] - target[0]), abs(grip[1] - target[1])) > 0.08
+
+
+def test_shipped_phi_1_needs_its_target_alternative():
+    """phi_1 = the original's near-block test alone: psi_1 can turn true through the goal (a pushed
+    block) while the grip is not over the block."""
+    d = _spec("pickandplace2")
+    d["subtasks"][0]["proximity"] = _horizontal("grip_pos", "block_pos", 0.05)
+    report = verify_spec(d, VerifyConfig(horizon=16, timeout_s=60.0), checks=[("proximity_correctness", 0)])
+    (r,) = report.results
+    assert r.verdict == "fail", report.table()
+    _check_counterexample("pickandplace2", d, r, 0)
+
+
 def test_block_held_alone_fails_completion_correctness():
     """psi_1 = block_held (the first hand-written version): the open fingers push the block along
     the table onto a target on the table, never holding it."""

@@ -1,0 +1,73 @@
+"""How mission words enter the network (`PPOConfig.mission_encoding`): the flattened one-hot words
+of the original's feature extractor (Fetch's default) or a learned embedding (MiniGrid's)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mrbt_jax import ppo
+from mrbt_jax.networks import MiniGridActorCritic, MLPActorCritic, network_for
+
+
+def _fetch_obs(b=4, words=12, vocab=12):
+    k1, k2 = jax.random.split(jax.random.key(0))
+    return {"state": jax.random.normal(k1, (b, 28)), "mission": jax.random.randint(k2, (b, words), 0, vocab)}
+
+
+def _first_kernel(params, head="actor"):
+    return params["params"][head]["Dense_0"]["kernel"]
+
+
+def test_fetch_network_reads_one_hot_words_by_default():
+    obs = _fetch_obs()
+    net = network_for(obs, 8, mission_vocab=12)
+    assert isinstance(net, MLPActorCritic) and net.mission_encoding == "onehot"
+    params = net.init(jax.random.key(1), obs)
+    # 28 state values + 12 words x 12 one-hot columns, no embedding table
+    assert _first_kernel(params).shape == (28 + 12 * 12, 128)
+    assert "_MissionEmbedding_0" not in params["params"]
+
+
+def test_one_hot_words_are_the_columns_of_the_first_layer():
+    """With one-hot input, word w at slot j adds row 28 + 12 j + w of the first kernel: changing one
+    word changes the first pre-activation by exactly the difference of two kernel rows."""
+    obs = _fetch_obs(b=1)
+    net = MLPActorCritic(8, mission_vocab=12)
+    params = net.init(jax.random.key(1), obs)
+    k = np.asarray(_first_kernel(params))
+    other = dict(obs, mission=obs["mission"].at[0, 3].set((obs["mission"][0, 3] + 1) % 12))
+
+    def pre(o):
+        x = jnp.concatenate([o["state"], jax.nn.one_hot(o["mission"], 12).reshape(1, -1)], -1)
+        return np.asarray(x @ k)
+
+    w0, w1 = int(obs["mission"][0, 3]), int(other["mission"][0, 3])
+    np.testing.assert_allclose((pre(other) - pre(obs))[0], k[28 + 36 + w1] - k[28 + 36 + w0], atol=1e-5)
+    # and the network's own output moves (the words are read at all)
+    assert not np.allclose(net.apply(params, obs)[0], net.apply(params, other)[0])
+
+
+def test_embedding_stays_available_and_minigrid_keeps_it():
+    obs = _fetch_obs()
+    emb = network_for(obs, 8, mission_vocab=12, mission_encoding="embedding")
+    params = emb.init(jax.random.key(1), obs)
+    assert _first_kernel(params).shape == (28 + 12 * 8, 128)
+    image_obs = {"image": jnp.zeros((2, 7, 7, 3), jnp.uint8), "mission": jnp.zeros((2, 6), jnp.int32)}
+    assert network_for(image_obs, 7).mission_encoding == "embedding"
+    assert isinstance(network_for(image_obs, 7, mission_encoding="onehot"), MiniGridActorCritic)
+
+
+def test_bad_mission_encoding_is_named():
+    with pytest.raises(ValueError, match="mission_encoding must be one of auto, onehot, embedding.*'words'"):
+        ppo.make_config("fast", mission_encoding="words")
+    with pytest.raises(ValueError, match="mission_encoding 'x'"):
+        network_for(_fetch_obs(), 8, mission_encoding="x")
+
+
+def test_paper_vec_preset_is_the_papers_update_shape():
+    paper, vec = ppo.make_config("paper"), ppo.make_config("paper_vec")
+    assert vec.steps_per_update == paper.steps_per_update == 2048
+    assert (vec.minibatch_size, vec.update_epochs) == (paper.minibatch_size, paper.update_epochs) == (64, 10)
+    assert vec.num_minibatches * vec.update_epochs == 320  # gradient steps per update, as the original
+    assert vec.num_envs == 32
