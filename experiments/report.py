@@ -447,16 +447,25 @@ def headline_line(row: dict) -> str | None:
     """Which line of the headline table a run belongs to, or None: the paper's budget, the `fast`
     preset unchanged, the paper's observation; MiniGrid with the paper's or the drop-safe masks,
     Fetch on the C engine (the MJX runs used another batch)."""
-    if int(row["total_steps"]) != budget(row["task_space"]) or row["ppo_overrides"] or row["preset"] != "fast":
+    if int(row["total_steps"]) != budget(row["task_space"]) or row["ppo_overrides"]:
         return None
     if is_true(row["goal_obs"]) or row["engine"] not in ("minigrid", "c"):
         return None
+    if row["engine"] == "c" and row["spec"] in (row["task_space"], ""):
+        # the Fetch configs train with the paper's update since 2026-12-20 (and the specs that
+        # follow the original's tests); the `fast` rows are the earlier configuration
+        return FETCH_LINES.get(row["preset"])
+    if row["preset"] != "fast":
+        return None
     # a Task run has no tree, so no spec
     if row["spec"] in (row["task_space"], ""):
-        return "paper's masks" if row["engine"] == "minigrid" else "C engine"
+        return "paper's masks"
     if row["spec"] == f"{row['task_space']}_drop_safe":
         return "drop-safe masks"
     return None
+
+
+FETCH_LINES = {"paper_vec": "C engine, paper's update", "fast": "C engine, fast preset"}
 
 
 def headline_rows(rows: list[dict]) -> dict[tuple, list[dict]]:
@@ -485,7 +494,7 @@ def seed_stats(rows: list[dict], column: str = "final_eval_success") -> dict:
 
 def headline_order(key: tuple):
     task_space, stochastic, line, ablation = key
-    lines = ("paper's masks", "drop-safe masks", "C engine")
+    lines = ("paper's masks", "drop-safe masks", *FETCH_LINES.values())
     return TASK_SPACES.index(task_space), stochastic, lines.index(line), ABLATIONS.index(ablation)
 
 
@@ -517,7 +526,10 @@ def headline_table(rows: list[dict]) -> str:
 def readme_table(rows: list[dict]) -> str:
     """Markdown, one line per task space: mean final success per ablation, deterministic / stochastic."""
     cells = headline_rows(rows)
-    line = {ts: ("paper's masks" if ts in MINIGRID else "C engine") for ts in TASK_SPACES}
+    # Fetch: the shipped configuration's runs where there are any, else the earlier `fast` ones
+    fetch_line = lambda ts: next((line for line in FETCH_LINES.values()  # noqa: E731
+                                  if any(k[0] == ts and k[2] == line for k in cells)), FETCH_LINES["paper_vec"])
+    line = {ts: ("paper's masks" if ts in MINIGRID else fetch_line(ts)) for ts in TASK_SPACES}
     out = ["| task space (deterministic / stochastic) | Task | Procedure | RBT | MRBT | seeds per ablation | where |",
            "|---|---|---|---|---|---|---|"]
     for ts in TASK_SPACES:
@@ -530,7 +542,7 @@ def readme_table(rows: list[dict]) -> str:
                 seeds.append(len(cell))
                 where |= {r["device"] for r in cell}
             means.append(" / ".join(parts))
-        engine = "MiniGrid (JAX)" if ts in MINIGRID else "C engine"
+        engine = "MiniGrid (JAX)" if ts in MINIGRID else line[ts]
         seed_text = str(seeds[0]) if len(set(seeds)) == 1 else "/".join(map(str, seeds[::2]))
         out.append(f"| {TASK_SPACE_NAMES[ts]} | {' | '.join(means)} | {seed_text} | "
                    f"{engine}, {'/'.join(sorted(where))} |")
@@ -624,7 +636,56 @@ def outcomes_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-TABLES = {"headline": headline_table, "readme": readme_table, "variants": variants_table,
+# the paper's ordering of the ablations (Section "Experiments"): (better, worse, relation)
+ORDERING = (("mrbt", "rbt", ">="), ("rbt", "procedure", ">"), ("rbt", "task", ">"),
+            ("mrbt", "procedure", ">"), ("mrbt", "task", ">"))
+ORDERING_ALPHA = 0.05
+
+
+def one_sided_p(better: list, worse: list) -> float | None:
+    """p of Welch's test for mean(better) > mean(worse); None with fewer than 2 seeds a side.
+    Without variance on either side the means decide (p 0 or 1)."""
+    from experiments.compare_seeds import welch
+
+    if len(better) < 2 or len(worse) < 2:
+        return None
+    x, y = [float(v) for v in better], [float(v) for v in worse]
+    test = welch(x, y)
+    if test["t"] is None:  # no variance anywhere
+        return 0.0 if np.mean(x) > np.mean(y) else 1.0
+    return test["p"] / 2 if test["t"] > 0 else 1 - test["p"] / 2
+
+
+def ordering_verdict(better: list, worse: list, relation: str) -> tuple[str, float | None]:
+    """'holds' / 'fails' / 'too few seeds'. ">": better is significantly above worse (one-sided
+    Welch, alpha 0.05); ">=": worse is not significantly above better."""
+    if relation == ">":
+        p = one_sided_p(better, worse)
+        return ("too few seeds", None) if p is None else ("holds" if p < ORDERING_ALPHA else "fails", p)
+    p = one_sided_p(worse, better)
+    return ("too few seeds", None) if p is None else ("fails" if p < ORDERING_ALPHA else "holds", p)
+
+
+def ordering_table(rows: list[dict]) -> str:
+    """Markdown: the paper's ablation ordering tested over seeds, per headline setting."""
+    cells = headline_rows(rows)
+    settings = sorted({k[:3] for k in cells}, key=lambda k: headline_order((*k, "task")))
+    out = ["| task space | dynamics | setting | " + " | ".join(f"{ABLATION_NAMES[a]} {r} {ABLATION_NAMES[b]}"
+                                                    for a, b, r in ORDERING) + " |",
+           "|---|---|---|" + "---|" * len(ORDERING)]
+    for ts, stochastic, line in settings:
+        verdicts = []
+        for a, b, relation in ORDERING:
+            x = seed_stats(cells.get((ts, stochastic, line, a), []))["values"]
+            y = seed_stats(cells.get((ts, stochastic, line, b), []))["values"]
+            verdict, p = ordering_verdict(x, y, relation)
+            verdicts.append(verdict if p is None else f"{verdict} (p {p:.3f})")
+        out.append(f"| {TASK_SPACE_NAMES[ts]} | {'stochastic' if stochastic else 'deterministic'} | {line} | "
+                   + " | ".join(verdicts) + " |")
+    return "\n".join(out)
+
+
+TABLES = {"headline": headline_table, "ordering": ordering_table, "readme": readme_table, "variants": variants_table,
           "outcomes": outcomes_table, "per_seed": settings_table}
 BLOCK = re.compile(r"(<!-- report:(\w+) -->\n)(.*?)(<!-- /report:\2 -->)", re.S)
 
@@ -644,6 +705,7 @@ def all_tables(rows: list[dict]) -> str:
     return "\n\n".join([
         "<!-- generated by `python -m experiments.report tables=...` from docs/results/runs.csv -->",
         "## Headline: final evaluation success\n\n" + headline_table(rows),
+        "## The paper's ordering of the ablations, tested over seeds\n\n" + ordering_table(rows),
         "## README table\n\n" + readme_table(rows),
         "## Other settings: final evaluation success, mean (seeds, min-max)\n\n" + variants_table(rows),
         "## Fetch outcomes\n\n" + outcomes_table(rows),
@@ -746,9 +808,16 @@ def draw_figures(rows: list[dict], curves: list[dict], out: Path) -> list[Path]:
         panel_grid(rows, runs, [(f"{TASK_SPACE_NAMES[ts]}, {dyn[st]}", ablation_lines(cells, ts, st, "paper's masks"))
                                 for st in (False, True) for ts in MINIGRID],
                    "MiniGrid, paper's masks, fast preset, paper's budget", out / "minigrid.png"),
-        panel_grid(rows, runs, [(f"{TASK_SPACE_NAMES[ts]}, {dyn[st]}", ablation_lines(cells, ts, st, "C engine"))
+        panel_grid(rows, runs, [(f"{TASK_SPACE_NAMES[ts]}, {dyn[st]}",
+                                 ablation_lines(cells, ts, st, FETCH_LINES["fast"]))
                                 for ts in ("pickandplace", "pickandplace2") for st in (False, True)],
                    "Fetch, C engine, fast preset, 5M steps", out / "fetch_cengine.png", max_cols=2)]
+    if any(k[2] == FETCH_LINES["paper_vec"] for k in cells):
+        paths.append(panel_grid(rows, runs, [(f"{TASK_SPACE_NAMES[ts]}, {dyn[st]}",
+                                              ablation_lines(cells, ts, st, FETCH_LINES["paper_vec"]))
+                                             for ts in ("pickandplace", "pickandplace2") for st in (False, True)],
+                                "Fetch, C engine, the paper's update, 5M steps", out / "fetch_paper_update.png",
+                                max_cols=2))
     mjx = [(f"{TASK_SPACE_NAMES[ts]}, {dyn[st]}",
             [(ABLATION_NAMES[a], COLORS[a], select(rows, task_space=ts, stochastic=st, engine="mjx", num_envs=2048,
                                                     ablation=a, total_steps=5000000)) for a in ABLATIONS])

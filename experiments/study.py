@@ -8,6 +8,7 @@ files name); every ablation sees the same PRNG key per seed.
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +38,12 @@ def make_base_env(cfg: dict):
         from envs.registry import make
     try:
         return make(cfg["env"], stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
-    except (KeyError, TypeError, ValueError) as e:  # unknown env, unknown or bad env_kwargs
+    except TypeError as e:  # an option this env does not take (e.g. goal_obs, engine off Fetch)
+        bad = re.search(r"unexpected keyword argument '(\w+)'", str(e))
+        if bad:
+            raise ConfigError(f"env_kwargs.{bad.group(1)}: env {cfg['env']} has no such option") from None
+        raise ConfigError(f"env={cfg['env']}: {e.args[0] if e.args else e}") from None
+    except (KeyError, ValueError) as e:  # unknown env, bad env_kwargs values
         raise ConfigError(f"env={cfg['env']}: {e.args[0] if e.args else e}") from None
 
 

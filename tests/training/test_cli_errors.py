@@ -22,7 +22,10 @@ def _exit_message(fn, argv) -> str:
     (["ppo.lr=x"], "lr must be a number (got 'x')"),
     (["ppo.num_envs=2.5"], "num_envs must be an int"),
     (["ppo.gamma=2"], "gamma must be in [0, 1]"),
-    (["env_kwargs.foo=1"], "unexpected keyword argument 'foo'"),
+    (["env_kwargs.foo=1"], "env_kwargs.foo: env lockedroom has no such option"),
+    (["env_kwargs.goal_obs=true"], "env_kwargs.goal_obs: env lockedroom has no such option"),  # Fetch only
+    (["env_kwargs.engine=c"], "env_kwargs.engine: env lockedroom has no such option"),
+    (["ppo.mission_encoding=words"], "mission_encoding must be one of auto, onehot, embedding"),
     (["spec=/nonexistent/spec.yaml"], "spec: file not found: /nonexistent/spec.yaml"),
 ])
 def test_run_rejects_bad_values(tmp_path, argv, message):

@@ -156,3 +156,25 @@ def test_docs_blocks_are_refilled_in_place(tmp_path):
         "<!-- /report:headline -->\nend\n") and "old table" not in text
     report.main([f"data={data}", f"docs={page}"])
     assert page.read_text() == text
+
+
+def test_ordering_verdicts_follow_welchs_one_sided_test():
+    from scipy.stats import ttest_ind
+
+    from experiments.report import ordering_verdict
+
+    better, worse = [0.9, 0.8, 0.85, 0.95], [0.1, 0.3, 0.15, 0.05]
+    verdict, p = ordering_verdict(better, worse, ">")
+    assert verdict == "holds"
+    assert p == pytest.approx(ttest_ind(better, worse, equal_var=False, alternative="greater").pvalue)
+    assert ordering_verdict(worse, better, ">")[0] == "fails"
+    # ">=" fails only when the other side is significantly above
+    assert ordering_verdict(worse, better, ">=")[0] == "fails"
+    close = [0.86, 0.9, 0.8, 0.97]
+    verdict, p = ordering_verdict(close, better, ">=")
+    assert verdict == "holds"
+    assert p == pytest.approx(ttest_ind(better, close, equal_var=False, alternative="greater").pvalue)
+    assert ordering_verdict([0.5], worse, ">") == ("too few seeds", None)
+    # no variance on either side: the means decide
+    assert ordering_verdict([0.5, 0.5], [0.0, 0.0], ">") == ("holds", 0.0)
+    assert ordering_verdict([0.0, 0.0], [0.0, 0.0], ">") == ("fails", 1.0)

@@ -170,6 +170,7 @@ def test_originals_grip_near_target_fails_proximity_correctness():
     assert max(abs(grip[0] - target[0]), abs(grip[1] - target[1])) > 0.08
 
 
+@pytest.mark.slow  # 15-25 s of Z3 search
 def test_shipped_phi_1_needs_its_target_alternative():
     """phi_1 = the original's near-block test alone: psi_1 can turn true through the goal (a pushed
     block) while the grip is not over the block."""
