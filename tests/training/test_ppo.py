@@ -1,6 +1,7 @@
 """The masked PPO learner: masking in the update, entropy over allowed actions, GAE with
 truncation, learning on a toy task, determinism, and chunked runs equal one run."""
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -171,15 +172,37 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     assert step == 2
     half, _ = checkpoint.restore(step_dir, jax.eval_shape(lambda: rs0))
     half, m_b = run(half, None, 2)
-    for a, b in zip(jax.tree_util.tree_leaves(full), jax.tree_util.tree_leaves(half)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    chex.assert_trees_all_equal(full, half)  # bit for bit, every leaf of the runner state
     np.testing.assert_array_equal(np.concatenate([m_a["successes"], m_b["successes"]]), m_full["successes"])
     # vmapped over seeds: seed i of the batch equals the single run with key i
     keys = jax.random.split(jax.random.key(1), 2)
     _, mv = jax.jit(jax.vmap(ppo.make_train(cfg, env)))(keys)
+    chex.assert_tree_shape_prefix(mv, (2, 4))  # [seed, update, ...] for every metric
     _, m1 = run(init(keys[1]), None, 4)
     np.testing.assert_allclose(np.asarray(mv["v_loss"][1]), np.asarray(m1["v_loss"]), rtol=1e-5)
     np.testing.assert_array_equal(np.asarray(mv["episodes"][1]), np.asarray(m1["episodes"]))
+
+
+def test_training_chunks_compile_once():
+    """experiments.run trains in chunks of equal length; each chunk after the first must reuse the
+    compiled program. A runner state whose layout drifts between chunks (a dtype, a weak type, a
+    shape) would retrace and recompile every chunk: chex counts the traces."""
+    env = _corridor_env("rbt")
+    cfg = ppo.make_config("fast", **{**SMALL, "total_steps": 16 * 64 * 6})
+    trainer = ppo.make_trainer(cfg, env)
+    chex.clear_trace_counter()
+    run = jax.jit(chex.assert_max_traces(trainer.run, n=1), static_argnums=2)
+    rs0 = jax.jit(trainer.init)(jax.random.key(0))
+    rs = rs0
+    for _ in range(3):
+        rs, metrics = run(rs, None, 2)
+    chex.assert_trees_all_equal_shapes_and_dtypes(rs, rs0)
+    assert int(rs.update) == 6
+    chex.assert_tree_shape_prefix(metrics, (2,))  # one row per update of the chunk
+    chex.assert_shape([metrics["episodes"], metrics["successes"]], (2, cfg.windows_per_update))
+    # the counter is live: a state with a different layout is a second trace, and chex says so
+    with pytest.raises(AssertionError, match="traced > 1 times"):
+        run(rs.replace(update=rs.update.astype(jnp.float32)), None, 2)
 
 
 def test_evaluate_skips_autoreset_but_replays_the_same_first_episodes():

@@ -4,6 +4,7 @@ Expected values are computed by hand from REFERENCE.md's semantics (condition +-
 go-to +-0.5, lazy ticks, memory Sequences for Procedure, +1 task reward, reset tick discarded).
 """
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -84,6 +85,9 @@ def test_all_wrapper_vmapped_over_ablations_matches_each():
         return r, m
 
     r, m = jax.jit(jax.vmap(run))(params)
+    chex.assert_shape(r, (len(ABLATIONS), len(TRACE) - 1))  # [ablation, step]
+    chex.assert_shape(m, (len(ABLATIONS), len(TRACE) - 1, env.num_actions))
+    chex.assert_type([r, m], [jnp.float32, jnp.bool_])
     for i, a in enumerate(ABLATIONS):
         np.testing.assert_allclose(np.asarray(r[i]), EXPECTED_REWARD[a], atol=1e-6)
         assert [bits(x) for x in m[i]] == (EXPECTED_MRBT_MASK[1:] if a == "mrbt" else [FULL] * (len(TRACE) - 1))
@@ -103,6 +107,8 @@ def test_autoreset_reports_final_obs_and_restarts():
     for t in range(len(TRACE) - 1):
         obs, state, r, term, trunc, info = env.step(jax.random.key(t), state, jnp.int32(0), None)
     assert bool(term) and bool(info["success"])
+    # the last observation of the finished episode has the layout of a fresh one (PPO bootstraps from it)
+    chex.assert_trees_all_equal_shapes_and_dtypes(info["final_obs"], obs)
     np.testing.assert_array_equal(np.asarray(info["final_obs"]["state"]), np.asarray(TRACE[-1], np.float32))
     np.testing.assert_array_equal(np.asarray(obs["state"]), np.asarray(TRACE[0], np.float32))  # new episode
     assert bits(obs["action_mask"]) == EXPECTED_MRBT_MASK[0]
