@@ -2,7 +2,7 @@
 
     python -m experiments.plots run=results/<folder> [smooth=10] [out=success.png]
 
-The success rate of a window is successes / episodes ended in it (REFERENCE.md); windows with no
+The success rate of a window is successes / episodes ended in it (docs/reference.md); windows with no
 ended episode are skipped per seed, and `smooth` averages that many windows (pooled counts) so
 the curve reads like the paper's figures. A pooled point needs at least `min_episodes` ended
 episodes (default: the run's envs per seed, from config.yaml): with many envs a window spans few

@@ -2,7 +2,7 @@
 
 The loop asks one question: "does this (possibly partial) spec pass these checks?" and needs the
 debug prompt of each failed check. `Verifier.check(spec_dict, checks)` answers it. Tests of the
-loop plug in fakes; `Z3Verifier` calls `verify.verify_spec` (see docs/helpers/CONTRACTS.md).
+loop plug in fakes; `Z3Verifier` calls `verify.verify_spec` (its API: docs/verification.md).
 
 Partial specs: while the loop builds a spec, later subtasks do not exist yet and the current one
 may only have `completion` (or `completion` and `proximity`). `mrbt_jax.spec` only loads complete

@@ -1,4 +1,4 @@
-"""Actor-critic networks of the paper (REFERENCE.md "Training budgets and hyperparameters").
+"""Actor-critic networks of the paper (docs/reference.md "Training budgets and hyperparameters").
 
 MiniGrid: a CNN over the egocentric 7x7x3 symbolic view (3 conv layers, 2x2 kernels, 16/32/64
 channels, ReLU), concatenated with a mission embedding and the agent direction, then separate

@@ -54,7 +54,7 @@ class PPOConfig:
     adam_eps: float = 1e-5
     norm_adv: bool = True  # per minibatch, as Stable-Baselines3 (the original's library) does
     anneal_lr: bool = False
-    window: int = 2048  # env steps per success-rate window (REFERENCE.md)
+    window: int = 2048  # env steps per success-rate window (docs/reference.md)
     mission_vocab: int = DEFAULT_MISSION_VOCAB
     compute_dtype: str = "float32"  # the network's computation: float32 or bfloat16 (parameters stay float32)
 

@@ -4,7 +4,7 @@
     env = AutoReset(env)                                        # for training loops
     batch_step_of(env)(keys, states, actions, params)          # = vmap(env.step), resets only finished envs
 
-Ablations (REFERENCE.md, paper Section "Ablation Study"):
+Ablations (docs/reference.md, paper Section "Ablation Study"):
 - ``task``:      binary task reward only (1 on the step the goal is reached), no mask.
 - ``procedure``: the template tree whose Sequences keep memory (subtask rewards never taken back),
                  plus the task reward, no mask.

@@ -5,7 +5,7 @@ deterministic sub-model for fast witness and counterexample search.
 State per step t (reals in metres unless noted): grip g[3], block b[3], finger gap w, the
 persistent gripper command `closed` (Bool), velocities (free reals, bounded), `done` (Bool).
 Actions a_t are 3-bit vectors in the order of envs/fetch/schema.ACTIONS. No Euclidean distances,
-no products of variables (REFERENCE.md "Z3 encoding lessons").
+no products of variables (docs/reference.md "Z3 encoding lessons").
 
 Assumptions of the over-approximation (constants in TOL; tests/verify/test_fetch_model.py checks
 every rule on every consecutive state pair of C-engine trajectories of the scripted expert and of

@@ -2,7 +2,7 @@
 
 One unrolling of H states s_0 .. s_{H-1} and H-1 actions. Everything is a bit-vector (signed,
 `PW` bits: positions, colours, door states) or a Bool, so Z3's finite-domain solver (QF_FD) bit-
-blasts the whole problem (REFERENCE.md "Z3 encoding lessons").
+blasts the whole problem (docs/reference.md "Z3 encoding lessons").
 
 Dynamics follow Farama minigrid 3.x `MiniGridEnv.step` (the reference the JAX environment must
 equal), for every action:
@@ -34,6 +34,7 @@ from typing import Callable
 import z3
 
 from envs.minigrid import schema as mg
+from envs.minigrid.dronesupplier_layout import LAYOUT_PATH
 from mrbt_jax.schema import SENTINEL, TaskSpace, get_task_space
 from verify.z3_backend import encode
 
@@ -43,7 +44,7 @@ OPEN, CLOSED, LOCKED = 0, 1, 2
 KEY = mg.CONSTANTS["KEY"]
 LEFT, RIGHT, FORWARD, PICKUP, DROP, TOGGLE, DONE = range(7)
 DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
-DRONE_LAYOUT = Path("/work/shared/data/drone_supplier.json")
+DRONE_LAYOUT = LAYOUT_PATH  # the layout the env itself reads
 
 
 def bv(v: int, w: int = PW):
@@ -600,7 +601,7 @@ class LockedRoomModel(MiniGridModel):
 
 
 class DroneSupplierModel(MiniGridModel):
-    """DroneSupplier (24x24, /work/shared/data/drone_supplier.json): fixed obstacles and six fixed
+    """DroneSupplier (24x24, envs/minigrid/drone_supplier.json): fixed obstacles and six fixed
     boxes (region r holds the box of colour r); one free-standing closed door per region, on a free
     cell of the region's placement rectangle, colours a permutation; the mission region's door is
     locked and its box holds the key of that door's colour; agent at (12, 12) facing east."""

@@ -1,7 +1,7 @@
 """Explicit-state search for MRBT mask traps under the stochastic MiniGrid dynamics.
 
-The Z3 model (verify/minigrid_model.py) has deterministic dynamics: with the key-drop rule of
-REFERENCE.md switched on, a mask that is safe there can still trap the agent. This module
+The Z3 model (verify/minigrid_model.py) has deterministic dynamics: with the key-drop rule (docs/reference.md
+"MiniGrid") switched on, a mask that is safe there can still trap the agent. This module
 enumerates every state reachable from one reset state when the agent takes only mask-allowed
 actions and every step may or may not drop the carried object (the drop's draw is 0.0 or 0.99,
 so both outcomes are explored), then asks of each reachable state whether some allowed path still

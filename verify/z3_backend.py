@@ -5,7 +5,7 @@ node:
 - integers are signed bit-vectors wide enough that no intermediate value of the formula can
   overflow: `formula_width` bounds every node by interval arithmetic over the schema's value
   ranges, so bit-vector arithmetic equals exact integer arithmetic (QF_FD stays fast, see
-  REFERENCE.md "Z3 encoding lessons");
+  docs/reference.md "Z3 encoding lessons");
 - floats are Z3 reals; an int meeting a float is promoted exactly (BV2Int -> ToReal);
 - `x == -1` on a vector: every element is -1; vector `==` is element-wise conjunction;
 - indexing by a value equal to -1 yields the sentinel (-1 elements, False for bools);

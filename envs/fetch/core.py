@@ -9,7 +9,7 @@ and the C-engine path used by CPU tests (physics = `Physics`, see cengine.py). A
     state = core.advance(state, cmd, physics)
     obs, reward, terminated, truncated, info = core.outputs(state, cmd, params)
 
-Semantics (REFERENCE.md, Gymnasium-Robotics FetchPickAndPlace with discrete actions):
+Semantics (docs/reference.md, Gymnasium-Robotics FetchPickAndPlace with discrete actions):
 - a move action shifts the gripper's mocap target by MOVE_STEP from the grip's *current*
   position (Fetch re-anchors the mocap to the gripper body before adding the shift), clipped to
   the workspace box; the soft weld then moves the grip less than commanded (grip_step.json);

@@ -1,11 +1,11 @@
 """Fetch stepped by MuJoCo's C engine from inside `jit`: the CPU training path.
 
-MJX is 1,000-4,000x slower than the C engine on a CPU (REFERENCE.md), which keeps Fetch training
-off CPUs, and it is launch-bound on a GPU at the few-environment batches of the paper's PPO
-(2,048 steps per update from one environment). This environment keeps everything of
-envs/fetch/core.py in JAX and runs only the N_SUBSTEPS physics steps per action on the host,
-through `jax.pure_callback`, so it fits the same `jit` / `vmap` / `lax.scan` training loop as the
-MJX environment:
+MJX is 1,000-4,000x slower than the C engine on a CPU (docs/reference.md "MJX and the Fetch
+model"), which keeps Fetch training off CPUs, and it is launch-bound on a GPU at the
+few-environment batches of the paper's PPO (2,048 steps per update from one environment).
+This environment keeps everything of envs/fetch/core.py in JAX and runs only the N_SUBSTEPS
+physics steps per action on the host, through `jax.pure_callback`, so it fits the same `jit` /
+`vmap` / `lax.scan` training loop as the MJX environment:
 
     env = envs.make("pickandplace2", engine="c")       # config: env_kwargs.engine=c
     obs, state = env.reset(key)

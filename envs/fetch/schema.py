@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from mrbt_jax.schema import Domain, Predicate, TaskSpace, make_schema, register_task_space
 
-#: action order of the discrete Fetch action space (REFERENCE.md)
+#: action order of the discrete Fetch action space (docs/reference.md)
 ACTIONS = ("+x", "-x", "+y", "-y", "+z", "-z", "open", "close")
 MOVE_ACTIONS = ACTIONS[:6]
 OPEN, CLOSE = 6, 7

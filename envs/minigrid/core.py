@@ -144,10 +144,11 @@ def apply_action(state: MiniGridState, action, boxes_pickable: bool) -> ActionOu
 
 #: neighbour order of the stochastic drop (east, south, west, north)
 def stochastic_drop(state: MiniGridState, action, draw, drop_prob) -> tuple[MiniGridState, jax.Array]:
-    """REFERENCE.md's stochastic rule: after a step in which the agent carries an object and the
-    action was not toggle, with probability `drop_prob` (draw < drop_prob, draw ~ U[0,1)) the
-    object is dropped into the first empty neighbouring cell in east, south, west, north order;
-    if no neighbour is empty the object stays carried. Returns (state, dropped)."""
+    """The original's stochastic rule (docs/reference.md "MiniGrid"): after a step in which the
+    agent carries an object and the action was not toggle, with probability `drop_prob`
+    (draw < drop_prob, draw ~ U[0,1)) the object is dropped into the first empty neighbouring
+    cell in east, south, west, north order; if no neighbour is empty the object stays carried.
+    Returns (state, dropped)."""
     grid = state.grid
     h, w = grid.shape[:2]
     nbrs = state.agent_pos[None, :] + jnp.asarray(DIR_TO_VEC)  # [4, 2] in E, S, W, N order

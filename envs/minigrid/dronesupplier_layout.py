@@ -1,5 +1,6 @@
-"""DroneSupplier's fixed layout, read from the shared facts file (data/drone_supplier.json) and
-turned into integer rectangles once, for both the JAX env and the Farama reference."""
+"""DroneSupplier's fixed layout, read from the shipped drone_supplier.json (obstacles, boxes, agent
+start; docs/reference.md "DroneSupplier") and turned into integer rectangles once, for both the JAX
+env and the Farama reference."""
 
 from __future__ import annotations
 
@@ -11,11 +12,8 @@ from pathlib import Path
 
 from envs.minigrid.schema import COLORS
 
-_CANDIDATES = (
-    Path(__file__).with_name("drone_supplier.json"),
-    Path(__file__).resolve().parents[2] / "shared" / "data" / "drone_supplier.json",
-    Path(__file__).resolve().parents[3] / "shared" / "data" / "drone_supplier.json",
-)
+#: the layout file that ships with the package
+LAYOUT_PATH = Path(__file__).with_name("drone_supplier.json")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,9 +40,7 @@ def _door_rect(row, col, size, rows, cols):
 
 @functools.lru_cache(maxsize=None)
 def load_layout(path: str | None = None) -> DroneSupplierLayout:
-    p = Path(path) if path else next((c for c in _CANDIDATES if c.exists()), None)
-    if p is None:
-        raise FileNotFoundError("drone_supplier.json not found; looked in: " + ", ".join(map(str, _CANDIDATES)))
+    p = Path(path) if path else LAYOUT_PATH
     d = json.loads(p.read_text())
     size = int(d["size"])
     rows, cols = int(d["regions"]["rows"]), int(d["regions"]["cols"])

@@ -57,7 +57,7 @@ def state_from_farama(env: MiniGridEnv, farama_env) -> MiniGridState:
 
 
 class StochasticKeyDrop(gym.Wrapper):
-    """REFERENCE.md's stochastic MiniGrid rule on a Farama env: after a step in which the agent
+    """The original's stochastic MiniGrid rule (docs/reference.md) on a Farama env: after a step in which the agent
     carries an object and the action was not toggle, with probability p the object is dropped
     into the first empty neighbouring cell (east, south, west, north). `draw()` supplies the
     U[0,1) number of each step (default: the env's np_random); tests inject their own."""

@@ -1,6 +1,6 @@
 """The paper's-stack MRBT: the template ticked in plain Python, formulas by `logic.evaluate`.
 
-Same semantics as the compiled tick (mrbt_jax/tree/nodes.py, REFERENCE.md), written for the
+Same semantics as the compiled tick (mrbt_jax/tree/nodes.py, docs/reference.md "MRBT semantics"), written for the
 template only, as the original's per-step Python tree is: the root Sequence visits subtask i's
 Fallback; its condition MB(psi_i) is ticked (Failure <-> Success, +-0.5 on a switch); if it
 succeeds the tick moves on to subtask i+1, otherwise the go-to leaf MB(phi_i) is ticked

@@ -1,5 +1,5 @@
-"""Labels decided by Z3 at training time, as the authors' stack does (REFERENCE.md: "a fresh Z3
-solver per predicate per step, about 1 ms per predicate").
+"""Labels decided by Z3 at training time, as the authors' stack does (docs/reference.md,
+"Verification in the original": a fresh Z3 solver per predicate per step).
 
 `Z3Labels(space)` is a drop-in `evaluate(formula, preds, task)` for `PythonMRBT`: each call
 encodes the formula over the concrete predicate values through the same encoder that verification

@@ -1,5 +1,5 @@
 # MiniGrid-DoorKey-16x16, 500 steps per episode (k=3 subtasks); deterministic dynamics.
-# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/doorkey.yaml.
+# The paper's budget and seeds (docs/reference.md); spec: experiments/specs/doorkey.yaml.
 env: doorkey
 stochastic: false
 total_steps: 1000000

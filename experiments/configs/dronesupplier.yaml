@@ -1,5 +1,5 @@
 # DroneSupplier 24x24, 500 steps per episode (k=3 subtasks); deterministic dynamics.
-# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/dronesupplier.yaml.
+# The paper's budget and seeds (docs/reference.md); spec: experiments/specs/dronesupplier.yaml.
 env: dronesupplier
 stochastic: false
 total_steps: 2000000

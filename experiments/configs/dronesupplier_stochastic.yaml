@@ -1,5 +1,5 @@
 # DroneSupplier 24x24, 500 steps per episode (k=3 subtasks); stochastic (p=0.05 key drop / gripper opens) dynamics.
-# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/dronesupplier.yaml.
+# The paper's budget and seeds (docs/reference.md); spec: experiments/specs/dronesupplier.yaml.
 env: dronesupplier
 stochastic: true
 total_steps: 2000000

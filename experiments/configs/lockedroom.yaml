@@ -1,5 +1,5 @@
 # MiniGrid-LockedRoom 19x19, 190 steps per episode (k=4 subtasks, 36 task variants); deterministic dynamics.
-# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/lockedroom.yaml.
+# The paper's budget and seeds (docs/reference.md); spec: experiments/specs/lockedroom.yaml.
 env: lockedroom
 stochastic: false
 total_steps: 2000000

@@ -1,5 +1,5 @@
 # Fetch PickAndPlace (MJX), 100 steps per episode (k=2 subtasks); deterministic dynamics.
-# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/pickandplace.yaml.
+# The paper's budget and seeds (docs/reference.md); spec: experiments/specs/pickandplace.yaml.
 env: pickandplace
 stochastic: false
 total_steps: 5000000

@@ -1,5 +1,5 @@
 # Fetch PickAndPlace2 (MJX, two targets), 100 steps per episode (k=2 subtasks); deterministic dynamics.
-# The paper's budget and seeds (REFERENCE.md); spec: experiments/specs/pickandplace2.yaml.
+# The paper's budget and seeds (docs/reference.md); spec: experiments/specs/pickandplace2.yaml.
 env: pickandplace2
 stochastic: false
 total_steps: 5000000

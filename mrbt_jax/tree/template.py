@@ -16,7 +16,8 @@ from typing import Sequence as Seq
 
 from mrbt_jax.tree.nodes import Fallback, Leaf, Node, Sequence, action_machine, condition_machine
 
-#: the switch reward of REFERENCE.md: +0.5 when a leaf's formula turns true, -0.5 when it turns false
+#: the switch reward (docs/reference.md "MRBT semantics"): +0.5 when a leaf's formula turns true,
+#: -0.5 when it turns false
 SWITCH_REWARD = 0.5
 
 

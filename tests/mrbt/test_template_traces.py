@@ -2,7 +2,7 @@
 
 Subtasks: 1 open key-room door, 2 pick up key, 3 unlock locked door, 4 reach goal. The labels
 are given directly (bool predicates psiN / phiN), so every number below is written out from the
-paper's semantics (REFERENCE.md constants: +0.5 on a switch to true, -0.5 on a switch to false,
+paper's semantics (docs/reference.md constants: +0.5 on a switch to true, -0.5 on a switch to false,
 lazy updates of unticked leaves, mask of the last ticked leaf, reset tick discarded), not
 computed by the code under test. Step 6 drops the key (psi2 false after it was true); step 9
 closes the key-room door again (psi1 and phi1 false).

@@ -1,7 +1,7 @@
 """Ablation wiring: hand-made label traces give the exact reward and mask of each ablation.
 
-Expected values are computed by hand from REFERENCE.md's semantics (condition +-0.5 on switching,
-go-to +-0.5, lazy ticks, memory Sequences for Procedure, +1 task reward, reset tick discarded).
+Expected values are computed by hand from docs/reference.md "MRBT semantics" (condition +-0.5
+on switching, go-to +-0.5, lazy ticks, memory Sequences for Procedure, +1 task reward, reset tick discarded).
 """
 
 import chex

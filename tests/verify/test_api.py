@@ -1,4 +1,4 @@
-"""verify_spec / VerifyConfig / Report as CONTRACTS.md states them, the CLI, and the shipped specs."""
+"""verify_spec / VerifyConfig / Report as docs/verification.md states them, the CLI, and the shipped specs."""
 
 from __future__ import annotations
 
