@@ -158,7 +158,9 @@ def make_base_env(task):
 
 def spec_for(task):
     """(spec, where it came from): the shipped experiments/specs/<task>.yaml."""
-    from mrbt_jax.spec import load_spec, shipped_spec_path
+    import envs  # noqa: F401  (registers the task space the spec names)
+    from mrbt_jax.spec import load_spec
+    from mrbt_jax.spec_files import shipped_spec_path
 
     path = shipped_spec_path(task)
     return load_spec(path), str(path.relative_to(Path(__file__).parent.parent))

@@ -52,9 +52,10 @@ def wrap(name, env, mrbt: bool, mode: str, reset_chunk):
     from mrbt_jax.wrappers import AutoReset, MRBTWrapper
 
     if mrbt:
-        from mrbt_jax.spec import load_spec, shipped_spec_path
+        from mrbt_jax.spec import load_spec
+        from mrbt_jax.spec_files import spec_for_task_space
 
-        env = MRBTWrapper(env, load_spec(shipped_spec_path(env.task_space.name)), "mrbt")
+        env = MRBTWrapper(env, load_spec(spec_for_task_space(env.task_space.name)), "mrbt")
     return AutoReset(env, reset_chunk=None if mode == "plain" else reset_chunk)
 
 

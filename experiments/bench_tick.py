@@ -20,7 +20,9 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from mrbt_jax.spec import load_spec, shipped_spec_path
+import envs  # noqa: F401  (registers lockedroom, the task space of the benchmarked spec)
+from mrbt_jax.spec import load_spec
+from mrbt_jax.spec_files import shipped_spec_path
 from mrbt_jax.tree import build_template, compile_tree
 
 

@@ -16,8 +16,7 @@ from typing import Any
 
 import yaml
 
-CONFIG_DIR = Path(__file__).parent / "configs"
-SPEC_DIR = Path(__file__).parent / "specs"
+from mrbt_jax.spec_files import CONFIG_DIR, read_config_file
 
 DEFAULTS: dict[str, Any] = {
     "config": None,  # name of a file in experiments/configs (or a path); set by the CLI
@@ -103,9 +102,10 @@ def load_config_file(name_or_path: str) -> dict:
     if not path.exists():
         known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
         raise ConfigError(f"no config {name_or_path!r} ({path}); known configs: {', '.join(known)}")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: a config file must be a mapping")
+    try:
+        data = read_config_file(path)
+    except ValueError as e:  # not a mapping
+        raise ConfigError(str(e)) from None
     return _numbers(data)
 
 

@@ -81,9 +81,10 @@ def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
 
     base = envs.make(name, stochastic=stochastic)
     if part == "mrbt":
-        from mrbt_jax.spec import load_spec, shipped_spec_path
+        from mrbt_jax.spec import load_spec
+        from mrbt_jax.spec_files import spec_for_task_space
 
-        env = AutoReset(MRBTWrapper(base, load_spec(shipped_spec_path(base.task_space.name)), "mrbt"))
+        env = AutoReset(MRBTWrapper(base, load_spec(spec_for_task_space(base.task_space.name)), "mrbt"))
     else:
         env = AutoReset(base)
     params = env.default_params

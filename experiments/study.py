@@ -15,9 +15,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.config import SPEC_DIR, ConfigError, ppo_config
+import envs
+from experiments.config import ConfigError, ppo_config
 from mrbt_jax import ppo
 from mrbt_jax import sharding as shd
+from mrbt_jax.spec_files import spec_for_config
 from mrbt_jax.wrappers import ABLATIONS, AutoReset, MRBTWrapper
 
 
@@ -30,31 +32,17 @@ def make_base_env(cfg: dict):
         module, _, attr = str(cfg["env"]).partition(":")
         factory = getattr(importlib.import_module(module), attr)
         return factory(stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
-    import envs
-
-    make = getattr(envs, "make", None)
-    if make is None:
-        from envs.registry import make
     try:
-        return make(cfg["env"], stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
+        return envs.make(cfg["env"], stochastic=bool(cfg["stochastic"]), **cfg["env_kwargs"])
     except (KeyError, TypeError, ValueError) as e:  # unknown env, unknown or bad env_kwargs
         raise ConfigError(f"env={cfg['env']}: {e.args[0] if e.args else e}") from None
 
 
 def run_spec_path(cfg: dict, task_space_name: str) -> Path:
-    """The spec file a config trains with: its `spec` (a repo-relative path also resolves from any
-    directory), else experiments/specs/<task space>.yaml, else the family's (doorkey for doorkey-6x6)."""
-    path = cfg["spec"]
-    if path is not None:
-        root = SPEC_DIR.parent.parent
-        return Path(path) if Path(path).exists() or not (root / path).exists() else root / path
-    family = task_space_name.split("-")[0]
-    candidates = [SPEC_DIR / f"{task_space_name}.yaml", SPEC_DIR / f"{family}.yaml"]
-    found = [p for p in candidates if p.exists()]
-    if not found:
-        raise FileNotFoundError(f"no MRBT spec for task space {task_space_name!r}: looked for "
-                                f"{', '.join(map(str, candidates))}; pass spec=<file>")
-    return found[0]
+    """The spec file a config trains with (mrbt_jax.spec_files.spec_for_config): its `spec` (a
+    repo-relative path also resolves from any directory), else the task space's shipped spec, else
+    the family's (doorkey for doorkey-6x6)."""
+    return spec_for_config(cfg["spec"], task_space_name)
 
 
 def load_run_spec(cfg: dict, task_space_name: str):

@@ -36,10 +36,10 @@ def _progress(stage: str, message: str) -> None:
 
 def build(cfg: dict):
     """(task space, client, verifier, prompts, settings, transcript path, scripted) from a config."""
-    from mrbt_jax.schema import get_task_space
+    import envs  # the project's task spaces
 
     try:
-        space = get_task_space(cfg["task_space"])
+        space = envs.task_space(cfg["task_space"])
     except KeyError as e:
         raise ConfigError(str(e.args[0])) from None
     prompts = PromptSet.load(cfg["pipeline.prompt_version"])

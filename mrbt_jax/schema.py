@@ -157,6 +157,8 @@ class TaskSpace:
             raise KeyError(f"unknown action {name!r}; valid actions: {', '.join(self.actions)}") from None
 
 
+#: task spaces by name. mrbt_jax defines none of its own: environment packages register theirs
+#: when they are imported (the project's: `import envs`), so this layer never imports them.
 _REGISTRY: dict[str, TaskSpace] = {}
 
 
@@ -166,17 +168,16 @@ def register_task_space(ts: TaskSpace) -> TaskSpace:
 
 
 def get_task_space(name: str) -> TaskSpace:
-    """Task space by name; importing `envs` registers the project's own ones."""
+    """A registered task space by name (`envs.task_space(name)` registers the project's first)."""
     if name not in _REGISTRY:
-        import envs  # noqa: F401  (registers the built-in task spaces)
-    if name not in _REGISTRY:
-        raise KeyError(f"unknown task space {name!r}; known: {', '.join(sorted(_REGISTRY))}")
+        known = ", ".join(sorted(_REGISTRY)) or "none"
+        raise KeyError(f"unknown task space {name!r}; registered: {known} (the project's task spaces "
+                       f"register when the envs package is imported)")
     return _REGISTRY[name]
 
 
 def task_space_names() -> list[str]:
-    import envs  # noqa: F401
-
+    """Names of the registered task spaces."""
     return sorted(_REGISTRY)
 
 

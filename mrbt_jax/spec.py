@@ -225,7 +225,3 @@ def save_spec(spec: Spec, path: str | Path) -> Path:
         path.write_text(yaml.safe_dump(d, sort_keys=False, width=1000))
     return path
 
-
-def shipped_spec_path(task_space: str) -> Path:
-    """The embedded default spec of a task space (experiments/specs/<name>.yaml)."""
-    return Path(__file__).resolve().parent.parent / "experiments" / "specs" / f"{task_space}.yaml"

@@ -17,9 +17,9 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from mrbt_jax.spec_files import spec_for_name
 from verify.api import VerifyConfig, verify_spec
 
-SPECS_DIR = Path(__file__).resolve().parent.parent / "experiments" / "specs"
 _BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
 
 
@@ -62,25 +62,17 @@ def config_from(args: dict) -> VerifyConfig:
 
 
 def spec_for_config(name: str) -> tuple[Path, str | None]:
-    """config=<name>: the shipped spec of that task space, or else the spec an experiment config
-    of that name trains with (its `spec:` key or its env's shipped spec), with a note when that
-    config's dynamics are stochastic (the Z3 model is deterministic)."""
-    shipped = SPECS_DIR / f"{name}.yaml"
-    if shipped.exists():
-        return shipped, None
-    from experiments.config import CONFIG_DIR, resolve_config
-    from experiments.study import run_spec_path
-
-    if not (CONFIG_DIR / f"{name}.yaml").exists():
-        known = sorted({p.stem for p in SPECS_DIR.glob("*.yaml")} | {p.stem for p in CONFIG_DIR.glob("*.yaml")})
-        raise SystemExit(f"no spec or experiment config named {name!r}; known: {', '.join(known)}")
-
-    cfg = resolve_config([f"config={name}"])
-    path = run_spec_path(cfg, cfg["env"])  # the configs' env names are their task spaces' names
+    """config=<name>: the shipped spec of that name, or else the spec an experiment config of that
+    name trains with (mrbt_jax.spec_files.spec_for_name), with a note when that config's dynamics
+    are stochastic (the Z3 model is deterministic)."""
+    try:
+        path, config = spec_for_name(name)
+    except (FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"error: {e}") from None
     note = None
-    if cfg.get("stochastic"):
+    if config is not None and config.stochastic:
         note = (f"note: config {name} has stochastic dynamics; Z3 checks the deterministic ones. For the key "
-                f"drops run: python -m verify.stochastic_search env={cfg['env']} spec={path}")
+                f"drops run: python -m verify.stochastic_search env={config.env} spec={path}")
     return path, note
 
 

@@ -200,7 +200,8 @@ def search(env, spec, seed: int = 0, ablation: str = "mrbt", max_states: int = 4
 
 def main(argv=None):
     import envs
-    from mrbt_jax.spec import load_spec, shipped_spec_path
+    from mrbt_jax.spec import load_spec
+    from mrbt_jax.spec_files import spec_for_task_space
 
     argv = sys.argv[1:] if argv is None else argv
     valid = ("env", "spec", "seeds", "ablation", "max_states", "out")
@@ -226,11 +227,12 @@ def main(argv=None):
     try:
         env = envs.make(name, stochastic=True)
         check_searchable(env)
-        spec = load_spec(args.get("spec", shipped_spec_path(env.task_space.name)))
-    except (KeyError, ValueError) as e:  # unknown env, not searchable, bad spec (a SpecError)
+        spec_path = args.get("spec") or spec_for_task_space(env.task_space.name)
+        spec = load_spec(spec_path)
+    except (KeyError, ValueError, FileNotFoundError) as e:  # unknown env, not searchable, bad spec (a SpecError)
         raise SystemExit(f"error: {e.args[0] if isinstance(e, KeyError) else e}") from None
     out = Path(args.get("out", f"results/verify/{name}-stochastic-search.json"))
-    report = {"env": name, "spec": str(args.get("spec", shipped_spec_path(env.task_space.name))),
+    report = {"env": name, "spec": str(spec_path),
               "ablation": args.get("ablation", "mrbt"), "draws": DRAWS, "runs": []}
     for seed in seeds:
         res = search(env, spec, seed, args.get("ablation", "mrbt"), max_states)

@@ -81,10 +81,9 @@ def farama_predicates(u) -> dict:
 
 
 def _task_space(name):
-    import envs.minigrid  # noqa: F401  (registers the task spaces)
-    from mrbt_jax.schema import get_task_space
+    import envs
 
-    return get_task_space(name)
+    return envs.task_space(name)
 
 
 class _Codecs:

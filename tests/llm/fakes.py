@@ -14,12 +14,12 @@ import json
 
 import numpy as np
 
+import envs
 from llm.client import ChatReply, ChatRequest
 from llm.verifier import CheckOutcome, Verification
 from mrbt_jax.logic import evaluate, parse_formula
-from mrbt_jax.schema import get_task_space
 
-LOCKEDROOM = get_task_space("lockedroom")
+LOCKEDROOM = envs.task_space("lockedroom")
 RED, GREEN, BLUE, PURPLE, YELLOW, GREY = range(6)
 KEY = 5
 OPEN, CLOSED, LOCKED = 0, 1, 2

@@ -2,16 +2,16 @@
 
 import pytest
 
+import envs
 from llm.prompts import STAGES, PromptError, PromptSet
 from mrbt_jax.logic import parser
-from mrbt_jax.schema import get_task_space, task_space_names
 
 PROMPTS = PromptSet.load("v1")
 
 
-@pytest.mark.parametrize("name", task_space_names())
+@pytest.mark.parametrize("name", envs.task_space_names())
 def test_system_prompt_carries_the_task_space(name):
-    space = get_task_space(name)
+    space = envs.task_space(name)
     text = PROMPTS.system(space)
     assert space.schema.describe() in text  # the schema's own text, not a restatement
     assert space.template in text and space.goal in text
@@ -31,7 +31,7 @@ def test_grammar_lists_exactly_the_parsers_functions():
 
 
 def test_every_stage_renders():
-    ts = get_task_space("lockedroom")
+    ts = envs.task_space("lockedroom")
     assert set(PROMPTS.texts) == set(STAGES)
     assert '"subtasks"' in PROMPTS.subtasks(8) and "1 and 8" in PROMPTS.subtasks(8)
     assert '"completion"' in PROMPTS.completion(2, 4, "pick up key", "get the key")

@@ -4,11 +4,11 @@ import json
 
 import pytest
 
+import envs
 from llm.replies import ReplyError, extract_json, parse_formula_reply, parse_masks, parse_subtasks
-from mrbt_jax.schema import get_task_space
 
-LR = get_task_space("lockedroom")
-DK = get_task_space("doorkey")
+LR = envs.task_space("lockedroom")
+DK = envs.task_space("doorkey")
 
 
 def problems(fn, *args, **kw) -> str:

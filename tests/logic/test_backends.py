@@ -6,11 +6,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import envs
 from mrbt_jax.logic import compile_formula, compile_labeler, evaluate, parse_formula
-from mrbt_jax.schema import get_task_space
 from tests.logic.test_parser import VALID
 
-LR = get_task_space("lockedroom")
+LR = envs.task_space("lockedroom")
 FORMULAS = [parse_formula(t, LR) for t in VALID] + [
     parse_formula(t, LR, expect=None) for t in (
         "agent_pos[0] * 0.5 - 1", "manhattan(agent_pos, key_pos[carrying_color])",

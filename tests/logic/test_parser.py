@@ -2,10 +2,10 @@
 
 import pytest
 
+import envs
 from mrbt_jax.logic import BOOL, FLOAT, INT, FormulaError, ir, parse_formula
-from mrbt_jax.schema import get_task_space
 
-LR = get_task_space("lockedroom")
+LR = envs.task_space("lockedroom")
 
 VALID = [
     "door_state[task.room_color] == OPEN or door_state[task.room_color] == -1",

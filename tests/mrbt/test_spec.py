@@ -5,7 +5,9 @@ import json
 import pytest
 import yaml
 
-from mrbt_jax.spec import Provenance, SpecError, load_spec, save_spec, shipped_spec_path
+import envs  # noqa: F401  (registers the task spaces the specs name)
+from mrbt_jax.spec import Provenance, SpecError, load_spec, save_spec
+from mrbt_jax.spec_files import shipped_spec_path
 
 GOOD = {
     "format": "mrbt-spec/1",

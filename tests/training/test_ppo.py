@@ -209,7 +209,8 @@ def test_evaluate_skips_autoreset_but_replays_the_same_first_episodes():
     """evaluate() steps AutoReset.step_without_reset (no per-step reset); each first episode
     must be step for step the one AutoReset.step produces from the same keys."""
     from envs.minigrid.lockedroom import LockedRoom
-    from mrbt_jax.spec import load_spec, shipped_spec_path
+    from mrbt_jax.spec import load_spec
+    from mrbt_jax.spec_files import shipped_spec_path
 
     env = AutoReset(MRBTWrapper(LockedRoom(), load_spec(shipped_spec_path("lockedroom")), "rbt"))
     params = env.default_params.replace(max_steps=15)  # truncations inside the 40 steps: AutoReset resets

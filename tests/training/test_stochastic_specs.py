@@ -8,7 +8,8 @@ import pytest
 
 from experiments.config import resolve_config
 from experiments.study import load_run_spec
-from mrbt_jax.spec import load_spec, shipped_spec_path
+from mrbt_jax.spec import load_spec
+from mrbt_jax.spec_files import shipped_spec_path
 
 
 @pytest.mark.parametrize("space", ["doorkey", "lockedroom"])

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from mrbt_jax.spec import load_spec
+from mrbt_jax.spec_files import SPEC_DIR
 from verify import Report, VerifyConfig, verify_spec
 from verify import run as cli
 
@@ -64,7 +65,7 @@ def test_cli_config_of_an_experiment_verifies_the_spec_it_trains_with(tmp_path, 
     path, note = cli.spec_for_config("doorkey_stochastic")
     assert path.name == "doorkey_drop_safe.yaml" and path.exists()
     assert "stochastic" in note and "verify.stochastic_search env=doorkey" in note
-    assert cli.spec_for_config("doorkey") == (cli.SPECS_DIR / "doorkey.yaml", None)
+    assert cli.spec_for_config("doorkey") == (SPEC_DIR / "doorkey.yaml", None)
     out = tmp_path / "r.json"
     rc = cli.main(["config=doorkey_stochastic", f"out={out}", "only=completion_correctness:0", "timeout_s=30"])
     text = capsys.readouterr().out

@@ -12,14 +12,14 @@ from minigrid.core.grid import Grid
 from minigrid.core.world_object import Door, Goal, Key
 from minigrid.envs import DoorKeyEnv
 
+import envs
 from mrbt_jax.logic import evaluate, parse_formula
-from mrbt_jax.schema import get_task_space
 from tests.verify import farama_ref as fr
 from verify import minigrid_model as mm
 from verify.specs import Checker, SubtaskFormulas
 
 SIZE, H = 5, 10
-SPACE = get_task_space("doorkey")
+SPACE = envs.task_space("doorkey")
 
 
 class Oracle:

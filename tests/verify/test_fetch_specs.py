@@ -15,9 +15,8 @@ import pytest
 import yaml
 import z3
 
-import envs.fetch  # noqa: F401  (registers the task spaces)
+import envs
 from mrbt_jax.logic import evaluate, parse_formula
-from mrbt_jax.schema import get_task_space
 from mrbt_jax.spec import load_spec
 from verify import VerifyConfig, verify_spec
 from verify import fetch_model as fm
@@ -104,7 +103,7 @@ def test_constant_true_fails_both_nontriviality_checks():
 def _check_counterexample(name, spec_dict, result, subtask):
     """The decoded counterexample is a per-step table whose formula values, recomputed from its
     predicates, show the violation, and whose steps obey the model's one-step rules."""
-    space = get_task_space(name)
+    space = envs.task_space(name)
     _, subs = subtask_formulas(load_spec(spec_dict))
     cx = result.counterexample
     H = len(cx["steps"])

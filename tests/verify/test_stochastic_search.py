@@ -9,10 +9,9 @@ import pytest
 
 from envs.minigrid.constants import DOOR, KEY, OPEN
 from envs.minigrid.doorkey import DoorKey
-from mrbt_jax.spec import load_spec, shipped_spec_path
+from mrbt_jax.spec import load_spec
+from mrbt_jax.spec_files import SPEC_DIR
 from verify.stochastic_search import search
-
-SPEC_DIR = shipped_spec_path("doorkey").parent
 
 
 def _spec(env, name):

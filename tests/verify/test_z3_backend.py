@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import z3
 
+import envs
 from mrbt_jax.logic import evaluate, parse_formula
-from mrbt_jax.schema import get_task_space
 from verify.z3_backend import Z3BackendError, encode, formula_width, value_range
 
 FORMULAS = [
@@ -73,7 +73,7 @@ def random_preds(rng, space):
 
 @pytest.mark.parametrize("text", FORMULAS)
 def test_z3_matches_python_evaluator(text):
-    space = get_task_space("lockedroom")
+    space = envs.task_space("lockedroom")
     f = parse_formula(text, space)
     rng = np.random.default_rng(abs(hash(text)) % 2**32)
     for _ in range(60):
@@ -85,7 +85,7 @@ def test_z3_matches_python_evaluator(text):
 
 
 def test_width_covers_intermediate_values():
-    space = get_task_space("dronesupplier")
+    space = envs.task_space("dronesupplier")
     f = parse_formula("agent_pos[0] * agent_pos[1] * goal_pos[0] > 10000", space)
     lo, hi = value_range(f.expr.a, space)
     assert hi == 23 ** 3
@@ -100,7 +100,7 @@ def test_width_covers_intermediate_values():
 
 def test_symbolic_solution_satisfies_python_evaluator():
     """A Z3 model of an encoded formula over free predicate variables evaluates True in Python."""
-    space = get_task_space("lockedroom")
+    space = envs.task_space("lockedroom")
     f = parse_formula("manhattan(agent_pos, door_pos[task.room_color]) == 3 and door_state[task.room_color] == OPEN"
                       " and agent_pos[0] > 10", space)
 

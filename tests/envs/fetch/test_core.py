@@ -5,15 +5,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import envs
 from envs.fetch import core as C
 from envs.fetch import model as M
 from envs.fetch.schema import ACTIONS, CLOSE, OPEN
 from mrbt_jax.logic import evaluate, parse_formula
-from mrbt_jax.schema import get_task_space
 
 
 def test_task_spaces_registered():
-    pp, pp2 = get_task_space("pickandplace"), get_task_space("pickandplace2")
+    pp, pp2 = envs.task_space("pickandplace"), envs.task_space("pickandplace2")
     assert pp.actions == pp2.actions == ("+x", "-x", "+y", "-y", "+z", "-z", "open", "close")
     assert dict(pp.task_vars) == {} and dict(pp2.task_vars) == {"target_color": "target"}
     assert pp.schema.domain("target").values == ("green",)

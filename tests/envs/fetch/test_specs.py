@@ -49,6 +49,6 @@ def test_expert_demonstrations_fit_the_shipped_spec(name):
 
 
 def spec_task_space(spec):
-    from mrbt_jax.schema import get_task_space
+    import envs
 
-    return get_task_space(spec.task_space)
+    return envs.task_space(spec.task_space)

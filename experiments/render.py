@@ -1,0 +1,45 @@
+"""Render a spec's MRBT as text, Graphviz or BehaviorTree.CPP XML.
+
+    python -m experiments.render spec=<file | shipped spec | experiment config> [format=ascii|dot|xml]
+                                 [memory=false]
+
+`spec=lockedroom` is the shipped spec of that task space, `spec=doorkey_stochastic` the spec that
+experiment config trains with (mrbt_jax.spec_files.spec_for_name); `memory=true` renders the
+Procedure ablation's memory Sequences. The renderers are mrbt_jax.tree.render; this CLI sits in
+experiments because naming a shipped spec needs the project's task spaces (envs).
+"""
+
+from __future__ import annotations
+
+import envs  # noqa: F401  (registers the task spaces the specs name)
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, run, wants_help
+from mrbt_jax.spec import SpecError, load_spec
+from mrbt_jax.spec_files import spec_for_name
+from mrbt_jax.tree import build_template
+from mrbt_jax.tree.render import render_ascii, render_btcpp_xml, render_dot
+
+FORMATS = {"ascii": render_ascii, "dot": render_dot, "xml": render_btcpp_xml}
+KEYS = ("spec", "format", "memory")
+
+
+def main(argv: list[str]) -> int:
+    if wants_help(argv):
+        print(__doc__)
+        return 0
+    args = key_values(argv, KEYS, required=("spec",))
+    fmt = parse_choice("format", args.get("format", "ascii"), tuple(FORMATS))
+    memory = parse_bool("memory", args.get("memory", "false"))
+    try:
+        path, _ = spec_for_name(args["spec"])
+    except FileNotFoundError as e:
+        raise UsageError(str(e)) from None
+    try:
+        spec = load_spec(path)
+    except SpecError as e:
+        raise SystemExit(f"error: {e}") from None
+    print(FORMATS[fmt](build_template(spec.subtasks, memory=memory)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run(main))
