@@ -45,6 +45,8 @@ import time
 import warnings
 from pathlib import Path
 
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, parse_int_list, run
+
 WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
 TASKS = ("doorkey", "lockedroom")
 PYTHON_WORKLOADS = ("farama", "farama+mrbt", "farama+mrbt+z3", "farama-vec", "farama-vec+mrbt")
@@ -69,45 +71,27 @@ class BenchError(SystemExit):
 # -- options ------------------------------------------------------------------------------------
 
 def parse_opts(argv):
-    opts = dict(OPTS)
-    for a in argv:
-        k, sep, v = a.partition("=")
-        if not sep or k not in opts:
-            raise BenchError(f"bad option {a!r}; valid: {', '.join(f'{k}=' for k in OPTS)}")
-        opts[k] = v
-    if opts["suite"] not in ("env", "train", "all"):
-        raise BenchError(f"suite={opts['suite']!r}; valid: env, train, all")
-    if opts["order"] not in ("asc", "desc"):
-        raise BenchError(f"order={opts['order']!r}; valid: asc, desc")
-    if opts["device"] not in ("cpu", "gpu"):
-        raise BenchError(f"device={opts['device']!r}; valid: cpu, gpu")
+    """The options as strings (the suites read them so), each checked with mrbt_jax.cli."""
+    opts = {**OPTS, **key_values(argv, OPTS)}
+    parse_choice("suite", opts["suite"], ("env", "train", "all"))
+    parse_choice("order", opts["order"], ("asc", "desc"))
+    parse_choice("device", opts["device"], ("cpu", "gpu"))
     for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS)):
         bad = [x for x in _list(opts[name]) if x not in valid]
         if bad:
-            raise BenchError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
+            raise UsageError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "repeats", "python_steps",
               "z3_steps", "vector_steps", "train_updates", "train_trace"):
-        try:
-            if int(opts[k]) < (lo := 0 if k in ("min_log2", "train_trace") else 1):
-                raise ValueError
-        except ValueError:
-            raise BenchError(f"{k} must be an int >= {lo}, got {opts[k]!r}") from None
+        parse_int(k, opts[k], minimum=0 if k in ("min_log2", "train_trace") else 1)
     for k in ("log2s", "train_log2s"):
-        try:
-            if any(int(x) < 0 for x in _list(opts[k])):
-                raise ValueError
-        except ValueError:
-            raise BenchError(f"{k} must be a comma list of ints >= 0, got {opts[k]!r}") from None
+        parse_int_list(k, opts[k], minimum=0)
     from mrbt_jax.networks import COMPUTE_DTYPES
 
     bad = [x for x in _list(opts["train_dtypes"]) if x not in COMPUTE_DTYPES]
     if bad or not _list(opts["train_dtypes"]):
-        raise BenchError(f"train_dtypes: unknown {bad}; valid: {', '.join(COMPUTE_DTYPES)}")
+        raise UsageError(f"train_dtypes: unknown {bad}; valid: {', '.join(COMPUTE_DTYPES)}")
     for k in ("budget_s", "train_budget_s"):
-        try:
-            float(opts[k])
-        except ValueError:
-            raise BenchError(f"{k} must be a number of seconds, got {opts[k]!r}") from None
+        parse_float(k, opts[k])
     return opts
 
 
@@ -720,4 +704,4 @@ def main(argv=None, log=print):
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

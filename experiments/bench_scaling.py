@@ -24,22 +24,26 @@ import jax
 
 from experiments.config import ConfigError, resolve_config
 from experiments.study import build_study
+from mrbt_jax.cli import UsageError, key_value_pairs, parse_choice, parse_int, parse_int_list, parse_list, run
 
 OPTIONS = {"config": "lockedroom", "devices": "1,2,4,8", "axes": "runs,data", "updates": 8, "seeds": 4,
            "out": "results/bench_scaling"}
 
 
 def parse(argv: list[str]) -> tuple[dict, list[str]]:
+    """This benchmark's own options, and the remaining `key=value` arguments for experiments.run
+    (checked there, with its own list of valid keys)."""
     opts, rest = dict(OPTIONS), []
-    for arg in argv:
-        key, eq, value = arg.partition("=")
-        if not eq:
-            raise SystemExit(f"error: argument {arg!r} is not key=value; options: {', '.join(OPTIONS)} "
-                             "(and any experiments.run key)")
-        if key in OPTIONS:
-            opts[key] = type(OPTIONS[key])(value) if not isinstance(OPTIONS[key], str) else value
+    for key, value in key_value_pairs(argv):
+        if key not in OPTIONS:
+            rest.append(f"{key}={value}")
+        elif isinstance(OPTIONS[key], int):
+            opts[key] = parse_int(key, value, minimum=1)
         else:
-            rest.append(arg)
+            opts[key] = value
+    parse_int_list("devices", opts["devices"], minimum=1)
+    for axis in parse_list(opts["axes"]):
+        parse_choice("axes", axis, ("runs", "data"))
     return opts, rest
 
 
@@ -72,21 +76,19 @@ def measure(opts: dict, extra: list[str], n: int, axis: str) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     opts, extra = parse(sys.argv[1:] if argv is None else argv)
-    counts = [int(x) for x in str(opts["devices"]).split(",") if x]
+    counts = parse_int_list("devices", opts["devices"], minimum=1)
     available = len(jax.devices())
     skipped = [n for n in counts if n > available]
     counts = [n for n in counts if n <= available]
     if skipped:
         print(f"skipping devices={skipped}: only {available} {jax.default_backend()} device(s)", file=sys.stderr)
     rows = []
-    for axis in [a for a in opts["axes"].split(",") if a]:
-        if axis not in ("runs", "data"):
-            raise SystemExit(f"error: axes={opts['axes']!r}: each axis is runs or data")
+    for axis in parse_list(opts["axes"]):
         for n in counts:
             try:
                 row = measure(opts, extra, n, axis)
-            except ConfigError as e:
-                raise SystemExit(f"error: {e}") from None
+            except ConfigError as e:  # an experiments.run key or value
+                raise UsageError(str(e)) from None
             one = next((r for r in rows if r["axis"] == axis and r["devices"] == 1), row)
             row["efficiency"] = round(row["steps_per_s"] / (n * one["steps_per_s"]), 3)
             rows.append(row)
@@ -108,4 +110,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import platform
-import sys
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import jax
 import jax.numpy as jnp
 
 import envs  # noqa: F401  (registers lockedroom, the task space of the benchmarked spec)
+from mrbt_jax.cli import key_values, parse_int, run
 from mrbt_jax.spec import load_spec
 from mrbt_jax.spec_files import shipped_spec_path
 from mrbt_jax.tree import build_template, compile_tree
@@ -80,18 +80,15 @@ def make_workloads(mrbt, steps):
 
 def main(argv):
     opts = {"out": "results/bench_tick", "steps": "200", "min_log2": "10", "max_log2": "16"}
-    for a in argv:
-        k, _, v = a.partition("=")
-        if k not in opts:
-            raise SystemExit(f"unknown option {k!r}; valid: {', '.join(opts)}")
-        opts[k] = v
-    steps = int(opts["steps"])
+    opts.update(key_values(argv, opts))
+    steps = parse_int("steps", opts["steps"], minimum=1)
+    min_log2, max_log2 = (parse_int(k, opts[k], minimum=0) for k in ("min_log2", "max_log2"))
     spec = load_spec(shipped_spec_path("lockedroom"))
     mrbt = compile_tree(build_template(spec.subtasks), spec.space)
     device = jax.devices()[0]
     rows = []
     for name, fn in make_workloads(mrbt, steps).items():
-        for log2 in range(int(opts["min_log2"]), int(opts["max_log2"]) + 1):
+        for log2 in range(min_log2, max_log2 + 1):
             n = 2**log2
             f = jax.jit(fn, static_argnums=1)
             compile_s, run_s = _timeit(f, jax.random.PRNGKey(0), n)
@@ -115,4 +112,4 @@ def main(argv):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    raise SystemExit(run(main, doc=__doc__))

@@ -24,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-KEYS = {"a", "b", "ablation_a", "ablation_b", "parts", "last", "out"}
+from mrbt_jax.cli import UsageError, key_values, parse_int, parse_list, run
+
+KEYS = ("a", "b", "ablation_a", "ablation_b", "parts", "last", "out")
 USAGE = ("usage: python -m experiments.compare_seeds a=<folder>[,<folder>...] b=<folder>[,<folder>...] "
          "[ablation_a=NAME] [ablation_b=NAME] [parts=4] [last=5] [out=FILE.json]")
 # per-seed quantities that get a group mean and a Welch test
@@ -157,29 +159,13 @@ def print_report(a: list[dict], b: list[dict], result: dict) -> None:
 
 
 def main(argv=None) -> dict:
-    argv = sys.argv[1:] if argv is None else argv
-    args = {}
-    for arg in argv:
-        if "=" not in arg:
-            raise SystemExit(f"error: argument {arg!r} is not key=value\n{USAGE}")
-        k, v = arg.split("=", 1)
-        args[k.strip()] = v
-    unknown = set(args) - KEYS
-    if unknown or "a" not in args or "b" not in args:
-        raise SystemExit(USAGE + (f"; unknown keys: {', '.join(sorted(unknown))}" if unknown else ""))
-    ints = {}
-    for k, default in (("parts", 4), ("last", 5)):
-        try:
-            ints[k] = int(args.get(k, default))
-        except ValueError:
-            raise SystemExit(f"error: {k} must be a positive int, got {args[k]!r}") from None
-        if ints[k] < 1:
-            raise SystemExit(f"error: {k} must be a positive int, got {ints[k]}")
+    args = key_values(sys.argv[1:] if argv is None else argv, KEYS, required=("a", "b"), usage=USAGE)
+    ints = {k: parse_int(k, args.get(k, str(default)), minimum=1) for k, default in (("parts", 4), ("last", 5))}
     groups = {}
     for g in ("a", "b"):
-        folders = [Path(f) for f in args[g].split(",") if f]
+        folders = [Path(f) for f in parse_list(args[g])]
         if not folders:
-            raise SystemExit(f"error: {g}= names no folder\n{USAGE}")
+            raise UsageError(f"{g}= names no folder\n{USAGE}")
         groups[g] = [r for f in folders for r in load_runs(f, args.get(f"ablation_{g}"), ints["parts"], ints["last"])]
     result = {"args": args, **compare(groups["a"], groups["b"]), "runs_a": groups["a"], "runs_b": groups["b"]}
     print_report(groups["a"], groups["b"], result)
@@ -190,4 +176,4 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

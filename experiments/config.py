@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from mrbt_jax.cli import UsageError, key_value_pairs
 from mrbt_jax.spec_files import CONFIG_DIR, read_config_file
 
 DEFAULTS: dict[str, Any] = {
@@ -120,13 +121,13 @@ def _numbers(value):
 
 
 def parse_overrides(argv: list[str]) -> list[tuple[str, Any]]:
-    out = []
-    for arg in argv:
-        if "=" not in arg:
-            raise ConfigError(f"argument {arg!r} is not key=value; valid keys: {', '.join(valid_keys())}")
-        k, v = arg.split("=", 1)
-        out.append((k.strip(), _parse_value(v)))
-    return out
+    """`key=value` arguments (mrbt_jax.cli) with YAML-read values; the keys are checked by `_set`
+    (dotted ones reach into `ppo.` and `env_kwargs.`)."""
+    try:
+        pairs = key_value_pairs(argv)
+    except UsageError as e:
+        raise ConfigError(f"{e.message}; valid keys: {', '.join(valid_keys())}") from None
+    return [(k, _parse_value(v)) for k, v in pairs]
 
 
 def resolve_config(argv: list[str]) -> dict:

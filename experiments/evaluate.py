@@ -20,25 +20,15 @@ import numpy as np
 import yaml
 
 from experiments import checkpoint
-from experiments.config import parse_overrides
 from experiments.study import build_study, load_run_spec
 from mrbt_jax import ppo
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_int, run
 from mrbt_jax.wrappers import AutoReset, MRBTWrapper
 
-KEYS = {"run", "episodes", "masks", "greedy", "gif", "gif_run", "seed"}
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-_VALUE_CHECKS = {  # key: (test of the parsed value, what it must be)
-    "episodes": (lambda v: _is_int(v) and v > 0, "a positive int"),
-    "seed": (_is_int, "an int"),
-    "gif_run": (lambda v: _is_int(v) and v >= 0, "an int >= 0"),
-    "greedy": (lambda v: isinstance(v, bool), "true or false"),
-    "gif": (lambda v: isinstance(v, bool), "true or false"),
-}
+KEYS = ("run", "episodes", "masks", "greedy", "gif", "gif_run", "seed")
+USAGE = ("usage: python -m experiments.evaluate run=<folder> [episodes=100] [masks=run|mrbt|none] "
+         "[greedy=false] [gif=true] [gif_run=0] [seed=0]")
+MASKS = ("run", "mrbt", "none")
 
 
 def _restore(study, run_dir: Path):
@@ -83,27 +73,20 @@ def write_gif(path: Path, env, trainer, params, env_params, key, max_steps: int,
 
 
 def main(argv=None):
-    args = dict(parse_overrides(sys.argv[1:] if argv is None else argv))
-    unknown = set(args) - KEYS
-    if unknown or "run" not in args:
-        raise SystemExit(f"usage: python -m experiments.evaluate run=<folder> [episodes=100] [masks=run|mrbt|none] "
-                         f"[greedy=false] [gif=true] [gif_run=0] [seed=0]; valid keys: {', '.join(sorted(KEYS))}"
-                         + (f"; unknown: {', '.join(sorted(unknown))}" if unknown else ""))
-    run_dir = Path(str(args["run"]))
-    masks = str(args.get("masks", "run"))
-    if masks not in ("run", "mrbt", "none"):
-        raise SystemExit(f"error: masks={masks!r}; valid: run, mrbt, none")
-    for k, (ok, wanted) in _VALUE_CHECKS.items():
-        if k in args and not ok(args[k]):
-            raise SystemExit(f"error: {k} must be {wanted}, got {args[k]!r}")
-    episodes, greedy, seed = args.get("episodes", 100), args.get("greedy", False), args.get("seed", 0)
-    gif_on, gif_run = args.get("gif", True), args.get("gif_run", 0)
+    args = key_values(sys.argv[1:] if argv is None else argv, KEYS, required=("run",), usage=USAGE)
+    run_dir = Path(args["run"])
+    masks = parse_choice("masks", args.get("masks", "run"), MASKS)
+    episodes = parse_int("episodes", args.get("episodes", "100"), minimum=1)
+    seed = parse_int("seed", args.get("seed", "0"))
+    gif_run = parse_int("gif_run", args.get("gif_run", "0"), minimum=0)
+    greedy = parse_bool("greedy", args.get("greedy", "false"))
+    gif_on = parse_bool("gif", args.get("gif", "true"))
     if not (run_dir / "config.yaml").is_file():
         raise SystemExit(f"error: run={run_dir}: not a run folder of experiments.run (no config.yaml)")
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))  # replay on one device
     if gif_on and gif_run >= study.num_runs:
-        raise SystemExit(f"error: gif_run={gif_run}, but the run folder holds {study.num_runs} runs "
+        raise UsageError(f"gif_run={gif_run}, but the run folder holds {study.num_runs} runs "
                          f"(0..{study.num_runs - 1})")
     rs, updates = _restore(study, run_dir)
     env, trainer, env_params, axes = deployment_env(study, masks)
@@ -131,4 +114,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

@@ -21,9 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
-from experiments.config import parse_overrides
+from mrbt_jax.cli import key_values, parse_int, run
 
-KEYS = {"run", "episodes", "seed"}
+KEYS = ("run", "episodes", "seed")
+USAGE = "usage: python -m experiments.fetch_outcomes run=<folder> [episodes=200] [seed=0]"
 
 
 def fetch_state(state):
@@ -101,16 +102,10 @@ def summarize(out: dict, target_names) -> dict:
 
 
 def main(argv=None) -> dict:
-    args = dict(parse_overrides(sys.argv[1:] if argv is None else argv))
-    unknown = set(args) - KEYS
-    if unknown or "run" not in args:
-        raise SystemExit("usage: python -m experiments.fetch_outcomes run=<folder> [episodes=200] [seed=0]"
-                         + (f"; unknown keys: {', '.join(sorted(unknown))}" if unknown else ""))
-    episodes, seed = args.get("episodes", 200), args.get("seed", 0)
-    for k, v in (("episodes", episodes), ("seed", seed)):
-        if not isinstance(v, int) or isinstance(v, bool) or (k == "episodes" and v < 1):
-            raise SystemExit(f"error: {k} must be {'a positive int' if k == 'episodes' else 'an int'}, got {v!r}")
-    run_dir = Path(str(args["run"]))
+    args = key_values(sys.argv[1:] if argv is None else argv, KEYS, required=("run",), usage=USAGE)
+    episodes = parse_int("episodes", args.get("episodes", "200"), minimum=1)
+    seed = parse_int("seed", args.get("seed", "0"))
+    run_dir = Path(args["run"])
     if not (run_dir / "config.yaml").is_file():
         raise SystemExit(f"error: run={run_dir}: not a run folder of experiments.run (no config.yaml)")
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -150,4 +145,4 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

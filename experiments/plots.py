@@ -20,6 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mrbt_jax.cli import key_values, parse_int, run
+
+USAGE = "usage: python -m experiments.plots run=<folder> [smooth=10] [min_episodes=<envs>] [out=...] [title=...]"
+
 COLORS = {"task": "tab:grey", "procedure": "tab:orange", "rbt": "tab:blue", "mrbt": "tab:green"}
 ORDER = ("task", "procedure", "rbt", "mrbt")
 
@@ -118,20 +122,16 @@ def plot_success(csv_path, out_png, title: str = "", smooth: int = 10, min_episo
 
 
 def main(argv=None):
-    from experiments.config import parse_overrides
-
-    args = dict(parse_overrides(sys.argv[1:] if argv is None else argv))
-    unknown = set(args) - {"run", "smooth", "out", "title", "min_episodes"}
-    if unknown or "run" not in args:
-        raise SystemExit("usage: python -m experiments.plots run=<folder> [smooth=10] [min_episodes=<envs>] "
-                         f"[out=...] [title=...]"
-                         f"{'; unknown keys ' + ', '.join(sorted(unknown)) if unknown else ''}")
-    run = Path(str(args["run"]))
-    out = Path(str(args.get("out", run / "success.png")))
-    plot_success(run / "metrics.csv", out, title=str(args.get("title", run.name)), smooth=int(args.get("smooth", 10)),
-                 min_episodes=int(args.get("min_episodes", run_num_envs(run))))
+    args = key_values(sys.argv[1:] if argv is None else argv, ("run", "smooth", "out", "title", "min_episodes"),
+                      required=("run",), usage=USAGE)
+    run_dir = Path(args["run"])
+    out = Path(args.get("out", run_dir / "success.png"))
+    smooth = parse_int("smooth", args.get("smooth", "10"), minimum=1)
+    min_episodes = parse_int("min_episodes", args["min_episodes"], minimum=1) if "min_episodes" in args else None
+    plot_success(run_dir / "metrics.csv", out, title=args.get("title", run_dir.name), smooth=smooth,
+                 min_episodes=min_episodes if min_episodes is not None else run_num_envs(run_dir))
     print(out)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

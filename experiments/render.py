@@ -12,7 +12,7 @@ experiments because naming a shipped spec needs the project's task spaces (envs)
 from __future__ import annotations
 
 import envs  # noqa: F401  (registers the task spaces the specs name)
-from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, run, wants_help
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, run
 from mrbt_jax.spec import SpecError, load_spec
 from mrbt_jax.spec_files import spec_for_name
 from mrbt_jax.tree import build_template
@@ -23,9 +23,6 @@ KEYS = ("spec", "format", "memory")
 
 
 def main(argv: list[str]) -> int:
-    if wants_help(argv):
-        print(__doc__)
-        return 0
     args = key_values(argv, KEYS, required=("spec",))
     fmt = parse_choice("format", args.get("format", "ascii"), tuple(FORMATS))
     memory = parse_bool("memory", args.get("memory", "false"))
@@ -42,4 +39,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(run(main))
+    raise SystemExit(run(main, doc=__doc__))

@@ -34,6 +34,7 @@ from experiments import checkpoint
 from experiments.config import DEFAULTS, ConfigError, resolve_config
 from experiments.study import build_study, default_seeds, run_dir_name
 from mrbt_jax import sharding as shd
+from mrbt_jax.cli import UsageError, run
 from mrbt_jax.sharding import MeshError
 from mrbt_jax.spec import SpecError
 
@@ -128,11 +129,13 @@ def main(argv: list[str] | None = None) -> Path:
     try:
         cfg, seeds, run_dir = prepare(argv)
     except ConfigError as e:
-        raise SystemExit(f"error: {e}") from None
+        raise UsageError(str(e)) from None
     t_start = time.perf_counter()
     try:
         study = build_study(cfg, seeds)
-    except (ConfigError, MeshError, SpecError) as e:
+    except (ConfigError, MeshError) as e:  # a bad value of the command line or config
+        raise UsageError(str(e)) from None
+    except SpecError as e:  # a bad spec file
         raise SystemExit(f"error: {e}") from None
     primary = jax.process_index() == 0  # multi-host: one process writes the run folder
     pcfg = study.ppo_cfg
@@ -249,4 +252,4 @@ def main(argv: list[str] | None = None) -> Path:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

@@ -13,6 +13,8 @@ import pathlib
 
 import yaml
 
+from mrbt_jax.cli import UsageError, key_value_pairs
+
 CONFIG_DIR = pathlib.Path(__file__).parent / "configs"
 MODES = ("live", "record", "replay")
 
@@ -95,10 +97,11 @@ def load_config(args: list[str]) -> dict:
     flat = {k: copy.deepcopy(v[0]) for k, v in SCHEMA.items()}
     overrides = []
     name = None
-    for a in args:
-        if "=" not in a:
-            raise ConfigError(f"argument {a!r} is not key=value; e.g. config=lockedroom llm.mode=replay")
-        k, v = a.split("=", 1)
+    try:
+        pairs = key_value_pairs(args)
+    except UsageError as e:
+        raise ConfigError(f"{e.message}; valid keys: config, {', '.join(SCHEMA)}") from None
+    for k, v in pairs:
         if k == "config":
             name = v
         else:

@@ -26,6 +26,7 @@ from llm.pipeline import LoopSettings, Pipeline
 from llm.prompts import PromptError, PromptSet
 from llm.transcript import RecordingClient, ReplayClient
 from llm.verifier import Z3Verifier
+from mrbt_jax.cli import run
 
 TRANSCRIPT_DIR = pathlib.Path(__file__).parent / "transcripts"
 
@@ -59,9 +60,9 @@ def build(cfg: dict):
     if mode == "replay":
         transcript = pathlib.Path(cfg["llm.transcript"] or TRANSCRIPT_DIR / f"{space.name}.json")
         if not transcript.is_file():
-            raise ConfigError(f"llm.mode=replay: transcript {transcript} not found. No recorded transcripts ship "
-                              "with the project (no LLM was reachable where it was built); record one with "
-                              "llm.mode=record, or give llm.transcript=<path>")
+            raise ConfigError(f"llm.mode=replay: transcript {transcript} not found (the project ships "
+                              f"{', '.join(p.name for p in sorted(TRANSCRIPT_DIR.glob('*.json'))) or 'none'}); "
+                              "record one with llm.mode=record, or give llm.transcript=<path>")
         client = ReplayClient(transcript)
         scripted = scripted or client.scripted
     else:
@@ -91,9 +92,6 @@ def build(cfg: dict):
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(__doc__)
-        return 0
     try:
         cfg = load_config(argv)
         space, client, verifier, prompts, settings, out, transcript, scripted = build(cfg)
@@ -115,4 +113,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run(main, doc=__doc__))

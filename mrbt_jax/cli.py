@@ -12,7 +12,7 @@ verification) are the tools' own and keep their own exit statuses.
         ...
 
     if __name__ == "__main__":
-        raise SystemExit(run(main))
+        raise SystemExit(run(main, doc=__doc__))
 """
 
 from __future__ import annotations
@@ -127,10 +127,15 @@ def parse_int_list(key: str, text: str, minimum: int | None = None) -> list[int]
     return values
 
 
-def run(main: Callable, argv: Sequence[str] | None = None) -> int:
-    """Call `main(argv)`; a UsageError becomes its `error: ...` line on stderr and status 2. The
-    status of a main that returns an int is that int, of one that returns anything else 0."""
+def run(main: Callable, argv: Sequence[str] | None = None, doc: str | None = None) -> int:
+    """Call `main(argv)` (argv defaults to sys.argv[1:]), the way every `python -m` tool starts:
+    `-h` / `--help` prints `doc` (the tool's module docstring) and returns 0; a UsageError
+    becomes its `error: ...` line on stderr and status 2. The status of a main that returns an
+    int is that int, of one that returns anything else 0."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if doc and wants_help(argv):
+        print(doc.strip())
+        return 0
     try:
         result = main(argv)
     except UsageError as e:

@@ -17,48 +17,40 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_float, parse_int, parse_list, run
 from mrbt_jax.spec_files import spec_for_name
 from verify.api import VerifyConfig, verify_spec
 
-_BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+OWN_KEYS = ("config", "spec", "out", "only")
+
+
+def valid_keys() -> list[str]:
+    return [*OWN_KEYS, *(f.name for f in dataclasses.fields(VerifyConfig))]
 
 
 def parse_args(argv: list[str]) -> dict:
-    out = {}
-    for a in argv:
-        if "=" not in a:
-            raise SystemExit(f"arguments are key=value, got {a!r}; see `python -m verify.run --help`")
-        k, v = a.split("=", 1)
-        out[k.strip()] = v.strip()
-    return out
+    return key_values(argv, valid_keys())
 
 
 def config_from(args: dict) -> VerifyConfig:
-    fields = {f.name: f for f in dataclasses.fields(VerifyConfig)}
+    """The VerifyConfig of the command line: each value read as its field's type."""
     kw = {}
-    for k, v in args.items():
-        if k in ("config", "spec", "out", "only"):
+    for f in dataclasses.fields(VerifyConfig):
+        if f.name not in args:
             continue
-        if k not in fields:
-            valid = ", ".join(["config", "spec", "out", "only", *fields])
-            raise SystemExit(f"unknown key {k!r}; valid keys: {valid}")
-        default = fields[k].default
+        text, default = args[f.name], f.default
         if isinstance(default, bool):
-            if v.lower() not in _BOOL:
-                raise SystemExit(f"{k} must be true or false, got {v!r}")
-            kw[k] = _BOOL[v.lower()]
-        elif isinstance(default, (int, float)):
-            kind = type(default)
-            try:
-                kw[k] = kind(v)
-            except ValueError:
-                raise SystemExit(f"{k} must be {'an int' if kind is int else 'a number'}, got {v!r}") from None
+            kw[f.name] = parse_bool(f.name, text)
+        elif isinstance(default, int):
+            kw[f.name] = parse_int(f.name, text)
+        elif isinstance(default, float):
+            kw[f.name] = parse_float(f.name, text)
         else:
-            kw[k] = v
+            kw[f.name] = text
     try:
         return VerifyConfig(**kw)
     except ValueError as e:
-        raise SystemExit(str(e)) from None
+        raise UsageError(str(e)) from None
 
 
 def spec_for_config(name: str) -> tuple[Path, str | None]:
@@ -68,7 +60,7 @@ def spec_for_config(name: str) -> tuple[Path, str | None]:
     try:
         path, config = spec_for_name(name)
     except (FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"error: {e}") from None
+        raise UsageError(str(e)) from None
     note = None
     if config is not None and config.stochastic:
         note = (f"note: config {name} has stochastic dynamics; Z3 checks the deterministic ones. For the key "
@@ -77,24 +69,21 @@ def spec_for_config(name: str) -> tuple[Path, str | None]:
 
 
 def parse_only(text: str | None):
+    """only=completion_correctness:0,maximal_reward: (spec name, subtask index or None) pairs."""
     if not text:
         return None
     out = []
-    for item in text.split(","):
+    for item in parse_list(text):
         name, _, idx = item.partition(":")
-        out.append((name, int(idx) if idx else None))
+        out.append((name, parse_int(f"only={item}: the subtask index", idx, minimum=0) if idx else None))
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
-        return 0
-    args = parse_args(argv)
+    args = parse_args(sys.argv[1:] if argv is None else argv)
     config = config_from(args)  # unknown keys and bad values first
     if ("spec" in args) == ("config" in args):
-        raise SystemExit("give exactly one of config=<task space> or spec=<file>")
+        raise UsageError("give exactly one of config=<task space or experiment config> or spec=<file>")
     if "spec" in args:
         path = Path(args["spec"])
     else:
@@ -102,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         if note:
             print(note, flush=True)
     if not path.exists():
-        raise SystemExit(f"spec file not found: {path}")
+        raise UsageError(f"spec file not found: {path}")
     from mrbt_jax.spec import SpecError, load_spec
 
     try:
@@ -133,4 +122,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run(main, doc=__doc__))

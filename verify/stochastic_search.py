@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import BOX, DOOR, KEY
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_int, parse_int_list, run
 
 #: the drop's uniform draw: below any drop probability (drop when eligible) and above (no drop)
 DRAWS = (0.0, 0.99)
@@ -198,44 +199,35 @@ def search(env, spec, seed: int = 0, ablation: str = "mrbt", max_states: int = 4
                         complete=complete, seconds=time.perf_counter() - t0)
 
 
+KEYS = ("env", "spec", "seeds", "ablation", "max_states", "out")
+
+
 def main(argv=None):
     import envs
     from mrbt_jax.spec import load_spec
     from mrbt_jax.spec_files import spec_for_task_space
-
-    argv = sys.argv[1:] if argv is None else argv
-    valid = ("env", "spec", "seeds", "ablation", "max_states", "out")
-    args = {}
-    for a in argv:
-        if "=" not in a:
-            raise SystemExit(f"arguments are key=value, got {a!r}; keys: {', '.join(valid)}")
-        k, v = a.split("=", 1)
-        if k not in valid:
-            raise SystemExit(f"unknown key {k!r}; valid keys: {', '.join(valid)}")
-        args[k] = v
     from mrbt_jax.wrappers import ABLATIONS
 
+    args = key_values(sys.argv[1:] if argv is None else argv, KEYS)
     name = args.get("env", "doorkey")
-    if args.get("ablation", "mrbt") not in ABLATIONS:
-        raise SystemExit(f"ablation={args['ablation']!r}; valid: {', '.join(ABLATIONS)}")
-    try:
-        seeds = [int(s) for s in args.get("seeds", "0").split(",") if s.strip()]
-        max_states = int(args.get("max_states", 400_000))
-    except ValueError:
-        raise SystemExit(f"seeds must be a comma list of ints and max_states an int, got "
-                         f"seeds={args.get('seeds', '0')!r} max_states={args.get('max_states', 400_000)!r}") from None
+    ablation = parse_choice("ablation", args.get("ablation", "mrbt"), ABLATIONS)
+    seeds = parse_int_list("seeds", args.get("seeds", "0"))
+    max_states = parse_int("max_states", args.get("max_states", "400000"), minimum=1)
     try:
         env = envs.make(name, stochastic=True)
         check_searchable(env)
+    except (KeyError, ValueError) as e:  # unknown env, or one the search cannot enumerate
+        raise UsageError(f"env={name}: {e.args[0] if isinstance(e, KeyError) else e}") from None
+    try:
         spec_path = args.get("spec") or spec_for_task_space(env.task_space.name)
         spec = load_spec(spec_path)
-    except (KeyError, ValueError, FileNotFoundError) as e:  # unknown env, not searchable, bad spec (a SpecError)
-        raise SystemExit(f"error: {e.args[0] if isinstance(e, KeyError) else e}") from None
+    except (ValueError, FileNotFoundError) as e:  # no spec for the env, or a bad spec file (SpecError)
+        raise SystemExit(f"error: {e}") from None
     out = Path(args.get("out", f"results/verify/{name}-stochastic-search.json"))
     report = {"env": name, "spec": str(spec_path),
-              "ablation": args.get("ablation", "mrbt"), "draws": DRAWS, "runs": []}
+              "ablation": ablation, "draws": DRAWS, "runs": []}
     for seed in seeds:
-        res = search(env, spec, seed, args.get("ablation", "mrbt"), max_states)
+        res = search(env, spec, seed, ablation, max_states)
         report["runs"].append(res.to_dict())
         partial = "" if res.complete else " (search stopped at max_states: incomplete)"
         print(f"seed {seed}: {res.reachable} reachable states, {res.num_traps} traps{partial} ({res.seconds:.0f} s)",
@@ -249,4 +241,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run(main, doc=__doc__))

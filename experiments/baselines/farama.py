@@ -109,6 +109,7 @@ def make_env(name: str, spec_data=None, z3: bool = False):
     gym, _ = load_minigrid()
     env = gym.make(FARAMA_IDS[name])
     if spec_data is not None:
+        import envs  # noqa: F401  (a fresh worker process: register the task space the spec names)
         from mrbt_jax.spec import load_spec
 
         env = MRBTRewardWrapper(env, name, load_spec(spec_data), z3=z3)

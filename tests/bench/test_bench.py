@@ -25,7 +25,7 @@ def _load(out):
 def test_options_are_validated():
     with pytest.raises(SystemExit, match="valid"):
         bench.parse_opts(["suite=fast"])
-    with pytest.raises(SystemExit, match="bad option"):
+    with pytest.raises(SystemExit, match="unknown key 'max_log'; valid keys: suite"):
         bench.parse_opts(["max_log=3"])
     with pytest.raises(SystemExit, match="unknown"):
         bench.parse_opts(["workloads=ours,gymnax"])

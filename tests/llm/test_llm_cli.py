@@ -64,7 +64,7 @@ def test_nothing_configured_is_a_clear_error(tmp_path, clean_env, capsys):
     assert generate.main(["config=lockedroom", f"out={tmp_path}"]) == 2
     assert "no LLM server configured" in capsys.readouterr().err
     assert generate.main(["config=lockedroom", "llm.mode=replay", f"llm.transcript={tmp_path / 'none.json'}"]) == 2
-    assert "No recorded transcripts ship" in capsys.readouterr().err
+    assert "not found" in capsys.readouterr().err
 
 
 def test_config_errors_name_the_key():
@@ -89,3 +89,14 @@ def test_module_entry_point_runs(monkeypatch, capsys):
     with pytest.raises(SystemExit) as e:
         runpy.run_module("llm.generate", run_name="__main__")
     assert e.value.code == 0 and "llm.mode=live|record|replay" in capsys.readouterr().out
+
+
+def test_the_shipped_transcript_matches_todays_prompts(tmp_path, clean_env):
+    """llm/transcripts/lockedroom.json (what README's replay command serves) holds exactly the
+    requests that today's prompts and config send, answered by the scripted model."""
+    from tests.llm.shipped_transcript import SHIPPED, conversation, record
+
+    assert record(tmp_path / "lockedroom.json") == 0
+    assert conversation(tmp_path / "lockedroom.json") == conversation(SHIPPED), \
+        "the prompts or llm/configs/lockedroom.yaml changed: run python -m tests.llm.shipped_transcript"
+    assert json.loads(SHIPPED.read_text())["scripted"] is True

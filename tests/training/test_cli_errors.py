@@ -1,5 +1,6 @@
 """Bad input to the command-line tools ends in one "error: ..." line (SystemExit), never in a
-traceback from deep inside JAX, and nothing is trained or written first."""
+traceback from deep inside JAX, and nothing is trained or written first. A bad command line (a
+key, a value) is a usage error: exit status 2 (mrbt_jax.cli); a bad file keeps status 1."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pytest
 
 from experiments import evaluate
 from experiments import run as run_cli
+from mrbt_jax.cli import UsageError
 from verify import run as verify_cli
 from verify import stochastic_search
 
@@ -14,7 +16,10 @@ from verify import stochastic_search
 def _exit_message(fn, argv) -> str:
     with pytest.raises(SystemExit) as e:
         fn(argv)
-    assert isinstance(e.value.code, str), e.value.code
+    if isinstance(e.value, UsageError):
+        assert e.value.code == 2
+        return str(e.value)
+    assert isinstance(e.value.code, str), e.value.code  # printed by Python, status 1
     return e.value.code
 
 
@@ -41,7 +46,7 @@ def test_run_rejects_a_malformed_spec_file(tmp_path):
 
 @pytest.mark.parametrize("tool, argv, message", [
     (evaluate.main, ["run=/nonexistent/run"], "not a run folder of experiments.run (no config.yaml)"),
-    (evaluate.main, ["run=.", "episodes=0"], "episodes must be a positive int, got 0"),
+    (evaluate.main, ["run=.", "episodes=0"], "episodes must be a positive int, got '0'"),
     (evaluate.main, ["run=.", "greedy=maybe"], "greedy must be true or false, got 'maybe'"),
     (evaluate.main, ["run=.", "gif_run=-1"], "gif_run must be an int >= 0"),
     (evaluate.main, ["run=.", "masks=some"], "masks='some'; valid: run, mrbt, none"),

@@ -94,8 +94,8 @@ def test_main_groups_runs_of_several_folders_and_ablations(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["a=x", "b=y", "seeds=4"], "unknown keys: seeds"),
-    (["a=x"], "usage:"),
+    (["a=x", "b=y", "seeds=4"], "unknown key 'seeds'; valid keys: a, b, ablation_a"),
+    (["a=x"], "missing b=; valid keys"),
     (["a=x", "b=y", "parts=0"], "parts must be a positive int"),
     (["a=x", "b=y", "last=five"], "last must be a positive int"),
     (["a", "b=y"], "is not key=value"),

@@ -152,7 +152,7 @@ def test_training_on_the_c_engine_through_the_cli(tmp_path):
     assert (run / "fetch_outcomes.json").is_file() and len(report["runs"]) == 1
     outcome = report["runs"][0]
     assert outcome["ablation"] == "mrbt" and sum(r["episodes"] for r in outcome["per_target"].values()) == 2
-    with pytest.raises(SystemExit, match="unknown keys: episode"):
+    with pytest.raises(SystemExit, match="unknown key 'episode'; valid keys: run, episodes"):
         fetch_outcomes.main([f"run={run}", "episode=4"])
     with pytest.raises(SystemExit, match="not a run folder"):
         fetch_outcomes.main([f"run={tmp_path}"])
