@@ -144,10 +144,10 @@ def spec_for(task):
     """(spec, where it came from): the shipped experiments/specs/<task>.yaml."""
     import envs  # noqa: F401  (registers the task space the spec names)
     from mrbt_jax.spec import load_spec
-    from mrbt_jax.spec_files import shipped_spec_path
+    from mrbt_jax.spec_files import REPO_ROOT, shipped_spec_path
 
     path = shipped_spec_path(task)
-    return load_spec(path), str(path.relative_to(Path(__file__).parent.parent))
+    return load_spec(path), str(path.relative_to(REPO_ROOT))
 
 
 def spec_mapping(spec):

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import envs  # noqa: F401  (registers lockedroom, the task space of the benchmarked spec)
 from mrbt_jax.cli import key_values, parse_int, run
 from mrbt_jax.spec import load_spec
-from mrbt_jax.spec_files import shipped_spec_path
+from mrbt_jax.spec_files import REPO_ROOT, shipped_spec_path
 from mrbt_jax.tree import build_template, compile_tree
 
 
@@ -99,7 +99,8 @@ def main(argv):
     out = Path(opts["out"])
     out.mkdir(parents=True, exist_ok=True)
     meta = {"device": str(device), "platform": device.platform, "jax": jax.__version__,
-            "python": platform.python_version(), "k": spec.k, "spec": "experiments/specs/lockedroom.yaml",
+            "python": platform.python_version(), "k": spec.k,
+            "spec": str(shipped_spec_path("lockedroom").relative_to(REPO_ROOT)),
             "command": "python -m experiments.bench_tick " + " ".join(argv)}
     (out / "bench_tick.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     md = [f"# Compiled MRBT tick throughput ({meta['device']}, jax {meta['jax']})", "",
