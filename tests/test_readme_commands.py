@@ -17,8 +17,6 @@ import yaml
 from mrbt_jax.cli import run
 
 ROOT = Path(__file__).resolve().parent.parent
-#: CLIs that take argparse flags (benchmark scripts), not key=value arguments
-FLAG_CLIS = {"experiments.profile_env"}
 
 
 def readme_commands() -> list[tuple[str, list[str]]]:
@@ -51,14 +49,13 @@ def test_module_runs_as_python_m_and_prints_its_help(module, monkeypatch, capsys
         runpy.run_module(module, run_name="__main__")
     assert e.value.code == 0
     out = capsys.readouterr().out
-    assert out.strip(), f"python -m {module} --help printed nothing"
-    if module not in FLAG_CLIS:
-        assert f"python -m {module}" in out  # the tool's own usage, not some other text
+    assert f"python -m {module}" in out  # the tool's own usage, not some other text
 
 
-@pytest.mark.parametrize("module", [m for m in MODULES if m not in FLAG_CLIS])
+@pytest.mark.parametrize("module", MODULES)
 def test_a_bad_key_is_a_usage_error_naming_the_valid_keys(module, capsys):
-    main = importlib.import_module(module).main
+    mod = importlib.import_module(module)  # a package's command is its __main__ module's main
+    main = mod.main if hasattr(mod, "main") else importlib.import_module(f"{module}.__main__").main
     assert run(main, ["no_such_key=1"]) == 2
     err = capsys.readouterr().err
     assert "error: " in err and "no_such_key" in err and "valid keys: " in err

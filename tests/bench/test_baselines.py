@@ -1,6 +1,6 @@
 """The paper's-stack baselines against independent truth.
 
-- The Python MRBT tick (experiments/baselines/python_mrbt.py) against the compiled JAX tick on
+- The Python MRBT tick (experiments/bench/baselines/python_mrbt.py) against the compiled JAX tick on
   random predicate sequences: two separate implementations of the node semantics.
 - The Farama labeller against our JAX predicates of the same state (imported through
   envs/minigrid/farama.py), and the whole paper's-stack wrapper's reward and mask against the
@@ -17,9 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from experiments.baselines import placeholders
-from experiments.baselines.python_mrbt import PythonMRBT
-from experiments.bench import spec_for
+from experiments.bench.baselines import placeholders
+from experiments.bench.baselines.python_mrbt import PythonMRBT
+from experiments.bench.suite import spec_for
 from mrbt_jax.tree import build_template, compile_tree
 
 
@@ -76,8 +76,8 @@ def test_python_mrbt_matches_compiled_tick(task):
 def test_farama_labeller_and_paper_stack_match_ours(task):
     from envs.minigrid.farama import state_from_farama
     from envs.minigrid.predicates import predicates
-    from experiments.baselines import farama
-    from experiments.bench import make_base_env
+    from experiments.bench.baselines import farama
+    from experiments.bench.suite import make_base_env
 
     spec, _ = spec_for(task)
     jenv = make_base_env(task)
@@ -140,7 +140,7 @@ def test_z3_labels_agree_with_python_evaluate(task):
     """The authors'-stack labeller (a fresh Z3 solver per formula) against `logic.evaluate`, on
     every formula of the spec over random predicate states; the Z3-labelled tick then gives the
     same rewards and masks as the plain Python tick."""
-    from experiments.baselines.z3_labels import Z3Labels
+    from experiments.bench.baselines.z3_labels import Z3Labels
     from mrbt_jax.logic import evaluate
 
     spec, _ = spec_for(task)

@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from experiments import bench
+from experiments.bench import suite as bench
 
 TINY = ["device=cpu", "log2s=4", "steps=8", "min_steps=8", "repeats=1", "tasks=lockedroom"]
 

@@ -1,4 +1,4 @@
-"""experiments.profile_env: the trace summary against a hand-made trace, and a tiny CPU run."""
+"""experiments.bench.profile_env: the trace summary against a hand-made trace, and a tiny CPU run."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from experiments import profile_env
+from experiments.bench import profile_env
 
 
 def _write_trace(path, events):
@@ -48,9 +48,8 @@ def test_kernel_table_on_a_host_only_trace_skips_python_frames(tmp_path):
 
 @pytest.mark.slow  # 28 s on 2 cores: a whole tiny profile; the trace summaries above run by default
 def test_profile_parts_run_and_report(tmp_path):
-    profile_env.main(["--env", "doorkey", "--log2", "2", "--steps", "2", "--repeats", "1",
-                      "--parts", "apply_nodrop,observe_bits,observe_fused,predicates_dense,mrbt",
-                      "--out", str(tmp_path)])
+    profile_env.main(["env=doorkey", "log2=2", "steps=2", "repeats=1",
+                      "parts=apply_nodrop,observe_bits,observe_fused,predicates_dense,mrbt", f"out={tmp_path}"])
     res = json.loads((tmp_path / "profile_env.json").read_text())
     assert [r["part"] for r in res["parts"]] == ["apply_nodrop", "observe_bits", "observe_fused",
                                                  "predicates_dense", "mrbt"]

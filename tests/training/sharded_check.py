@@ -97,7 +97,7 @@ def cli_level(tmp: str) -> dict:
 
 
 def bench_level(tmp: str) -> dict:
-    from experiments.bench_scaling import main
+    from experiments.bench.scaling import main
 
     spec = f"{tmp}/spec.yaml"
     with open(spec, "w") as f:

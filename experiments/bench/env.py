@@ -1,24 +1,24 @@
 """Environment throughput: steps/s of the JAX MiniGrid envs vs number of parallel envs (2^a..2^b),
 with Farama minigrid measured in the same run as the baseline.
 
-    python -m experiments.bench_env --out results/bench_env [--envs doorkey,lockedroom,dronesupplier]
-        [--min-log2 8] [--max-log2 16] [--log2-step 1] [--total-steps 2097152] [--repeats 3] [--farama-seconds 5]
-        [--stochastic] [--mrbt] [--autoreset chunked|plain|plain,chunked] [--reset-chunk auto|N]
-        [--steps N] [--desync 1|0] [--farama 1|0]
+    python -m experiments.bench.env out=results/bench_env [envs=doorkey,lockedroom,dronesupplier]
+        [min_log2=8] [max_log2=16] [log2_step=1] [total_steps=2097152] [repeats=3] [farama_seconds=5]
+        [stochastic=false] [mrbt=false] [autoreset=chunked|plain|plain,chunked] [reset_chunk=auto|N]
+        [steps=N] [desync=1|0] [farama=1|0]
 
-Each JAX measurement runs `total_steps / num_envs` steps (at least 8; `--steps` fixes it) of a
+Each JAX measurement runs `total_steps / num_envs` steps (at least 8; `steps` fixes it) of a
 jitted lax.scan over a batched step with uniformly random actions and same-step autoreset (a
 finished env is reset in the step it ends, `mrbt_jax.wrappers.AutoReset`), after one
 compile-and-warm-up call; the best of `repeats` timings is reported.
 
-- `--autoreset plain`: `jax.vmap(AutoReset.step)`, which computes a fresh reset for every env on
+- `autoreset=plain`: `jax.vmap(AutoReset.step)`, which computes a fresh reset for every env on
   every step and selects it where the episode ended; `chunked`: `AutoReset.batch_step`, which
-  resets only the finished envs, `--reset-chunk` at a time (bit-identical results). Several
+  resets only the finished envs, `reset_chunk` at a time (bit-identical results). Several
   modes in one run give their ratio to the first; per size they are compiled first, then timed
   interleaved, so load drifts on a shared machine hit them alike.
-- `--mrbt`: wrap the env in `MRBTWrapper(env, experiments/specs/<env>.yaml, "mrbt")`, so every
+- `mrbt=true`: wrap the env in `MRBTWrapper(env, experiments/specs/<env>.yaml, "mrbt")`, so every
   step also labels the state and ticks the MRBT (env + labels + tick).
-- `--desync 1` (default): the initial step counts are spread uniformly over [0, max_steps), so
+- `desync=1` (default): the initial step counts are spread uniformly over [0, max_steps), so
   episodes end at the steady-state rate from the first step instead of all at once after
   max_steps (random actions almost always run to the time limit); the amortised cost of both
   modes is the same either way, but short timed calls would otherwise see no reset at all.
@@ -28,18 +28,19 @@ Writes <out>/bench_env.json and <out>/bench_env.md.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import envs
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_float, parse_int, parse_list, run
 
 FARAMA = {
     "doorkey": lambda: __import__("minigrid.envs.doorkey", fromlist=["x"]).DoorKeyEnv(size=16, max_steps=500),
@@ -176,37 +177,41 @@ def to_markdown(res) -> str:
     return "\n".join(lines) + "\n"
 
 
+KEYS = ("out", "envs", "min_log2", "max_log2", "log2_step", "total_steps", "repeats", "farama_seconds",
+        "stochastic", "mrbt", "autoreset", "reset_chunk", "steps", "desync", "farama")
+
+
+def parse_args(argv: list[str]) -> SimpleNamespace:
+    a = key_values(argv, KEYS, required=("out",))
+    args = SimpleNamespace(
+        out=a["out"], min_log2=parse_int("min_log2", a.get("min_log2", "8"), minimum=0),
+        max_log2=parse_int("max_log2", a.get("max_log2", "16"), minimum=0),
+        log2_step=parse_int("log2_step", a.get("log2_step", "1"), minimum=1),
+        total_steps=parse_int("total_steps", a.get("total_steps", str(1 << 21)), minimum=1),
+        repeats=parse_int("repeats", a.get("repeats", "3"), minimum=1),
+        farama_seconds=parse_float("farama_seconds", a.get("farama_seconds", "5")),
+        stochastic=parse_bool("stochastic", a.get("stochastic", "false")),
+        mrbt=parse_bool("mrbt", a.get("mrbt", "false")),
+        steps=parse_int("steps", a.get("steps", "0"), minimum=0),
+        desync=parse_bool("desync", a.get("desync", "1")), farama=parse_bool("farama", a.get("farama", "1")))
+    args.modes = [parse_choice("autoreset", m, ("plain", "chunked")) for m in parse_list(a.get("autoreset", "chunked"))]
+    if not args.modes:
+        raise UsageError("autoreset must list plain and/or chunked")
+    chunk = a.get("reset_chunk", "auto")
+    args.reset_chunk = chunk if chunk == "auto" else parse_int("reset_chunk", chunk, minimum=1)
+    args.names = [parse_choice("envs", n, tuple(FARAMA)) for n in parse_list(a.get("envs", ",".join(FARAMA)))]
+    if not args.min_log2 <= args.max_log2 <= 24:
+        raise UsageError("need 0 <= min_log2 <= max_log2 <= 24")
+    return args
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True, help="results folder (created)")
-    ap.add_argument("--envs", default="doorkey,lockedroom,dronesupplier")
-    ap.add_argument("--min-log2", type=int, default=8)
-    ap.add_argument("--max-log2", type=int, default=16)
-    ap.add_argument("--log2-step", type=int, default=1, help="stride between the measured powers of two")
-    ap.add_argument("--total-steps", type=int, default=1 << 21, help="env steps per timed call (split over envs)")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--farama-seconds", type=float, default=5.0)
-    ap.add_argument("--stochastic", action="store_true")
-    ap.add_argument("--mrbt", action="store_true", help="env + labels + MRBT tick (shipped spec)")
-    ap.add_argument("--autoreset", default="chunked", help="comma list of plain|chunked (ratios to the first)")
-    ap.add_argument("--reset-chunk", default="auto", help="AutoReset reset_chunk of the chunked mode: auto or N")
-    ap.add_argument("--steps", type=int, default=0, help="steps per timed call (0: total-steps / envs)")
-    ap.add_argument("--desync", type=int, default=1, help="spread initial step counts over [0, max_steps)")
-    ap.add_argument("--farama", type=int, default=1, help="also time Farama minigrid (1) or not (0)")
-    args = ap.parse_args(argv)
-    modes = [m.strip() for m in args.autoreset.split(",") if m.strip()]
-    if not modes or any(m not in ("plain", "chunked") for m in modes):
-        ap.error(f"--autoreset must list plain and/or chunked, got {args.autoreset!r}")
-    reset_chunk = args.reset_chunk if args.reset_chunk == "auto" else int(args.reset_chunk)
-    names = [n.strip() for n in args.envs.split(",") if n.strip()]
-    for n in names:
-        if n not in FARAMA:
-            ap.error(f"unknown env {n!r}; choose from {', '.join(FARAMA)}")
-    if not 0 <= args.min_log2 <= args.max_log2 <= 24:
-        ap.error("need 0 <= --min-log2 <= --max-log2 <= 24")
+    argv = list(os.sys.argv[1:] if argv is None else argv)
+    args = parse_args(argv)
+    modes, reset_chunk, names = args.modes, args.reset_chunk, args.names
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    command = "python -m experiments.bench_env " + " ".join(argv if argv is not None else os.sys.argv[1:])
+    command = "python -m experiments.bench.env " + " ".join(argv)
     res = {"device": device_description(), "command": command, "stochastic": args.stochastic,
            "mrbt": args.mrbt, "modes": modes, "reset_chunk": reset_chunk, "desync": bool(args.desync),
            "loadavg": [list(os.getloadavg())], "farama": {}, "jax": {}}
@@ -233,4 +238,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

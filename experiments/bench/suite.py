@@ -157,8 +157,8 @@ def spec_mapping(spec):
 def make_ours(task, n, steps, mrbt, autoreset=True):
     import jax
 
-    from experiments.baselines.jax_peers import Rollout, random_scan
-    from experiments.bench_env import spread_step_counts
+    from experiments.bench.baselines.jax_peers import Rollout, random_scan
+    from experiments.bench.env import spread_step_counts
     from mrbt_jax.wrappers import AutoReset, MRBTWrapper, batch_step_of
 
     env = make_base_env(task)
@@ -191,7 +191,7 @@ def make_ours(task, n, steps, mrbt, autoreset=True):
 
 
 def make_rollout(workload, task, n, steps, autoreset):
-    from experiments.baselines import jax_peers
+    from experiments.bench.baselines import jax_peers
 
     if workload == "ours":
         return make_ours(task, n, steps, mrbt=False, autoreset=autoreset)
@@ -334,7 +334,7 @@ def env_suite(opts, log, checkpoint=lambda rows: None):
 
 
 def python_suite(opts, log):
-    from experiments.baselines import farama
+    from experiments.bench.baselines import farama
 
     rows, notes = [], []
     tasks, steps = _list(opts["tasks"]), int(opts["python_steps"])
@@ -458,7 +458,7 @@ def trace_train_call(compiled, rs, params, out: Path, updates: int):
     name (top 25, per update) into `out/kernels.json`, the optimised HLO beside it."""
     import jax
 
-    from experiments.profile_env import trace_kernels
+    from experiments.bench.profile_env import trace_kernels
 
     table, rs = trace_kernels(lambda: jax.block_until_ready(compiled(rs, params))[0], compiled, out,
                               out / "hlo.txt.gz", updates, top=25)
@@ -695,7 +695,7 @@ def main(argv=None, log=print):
         result["rows"] += rows
         result["notes"] += notes
         meta["train"] = m
-    meta["placeholders"] = __import__("experiments.baselines.placeholders", fromlist=["x"]).placeholders_in_use()
+    meta["placeholders"] = __import__("experiments.bench.baselines.placeholders", fromlist=["x"]).placeholders_in_use()
     meta["total_s"] = time.perf_counter() - t_start
     write_reports(result, out, log)
     (out / "bench.partial.json").unlink(missing_ok=True)

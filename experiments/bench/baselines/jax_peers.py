@@ -11,7 +11,7 @@ Both libraries are imported lazily: `PeerMissing` (an ImportError) names the mis
 - NAVIX (`navix`): 'Navix-DoorKey-Random-16x16-v0' (random layouts, as minigrid's DoorKey),
   'Navix-LockedRoom-v0'; its default observation; its built-in autoreset unless disabled.
   NAVIX imports wandb, distrax, rlax and matplotlib (agents, plots) at import time: placeholders
-  stand in for whichever is missing (experiments/baselines/placeholders.py).
+  stand in for whichever is missing (experiments/bench/baselines/placeholders.py).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
-from experiments.baselines.placeholders import import_with_placeholders
+from experiments.bench.baselines.placeholders import import_with_placeholders
 
 XMINIGRID_IDS = {"doorkey": "MiniGrid-DoorKey-16x16", "lockedroom": "MiniGrid-LockedRoom"}
 NAVIX_IDS = {"doorkey": "Navix-DoorKey-Random-16x16-v0", "lockedroom": "Navix-LockedRoom-v0"}

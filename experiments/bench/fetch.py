@@ -1,9 +1,10 @@
 """Fetch environment throughput: actions (each 20 physics substeps) per second vs parallel envs.
 
-    python -m experiments.bench_fetch --engine mjx --envs 1,64,512,4096,16384 --out results/bench_fetch_mjx.json
-    python -m experiments.bench_fetch --engine c --envs 1,16,64,256 --out results/bench_fetch_c.json
+    python -m experiments.bench.fetch engine=mjx envs=1,64,512,4096,16384 out=results/bench_fetch_mjx.json
+    python -m experiments.bench.fetch engine=c envs=1,16,64,256 out=results/bench_fetch_c.json
+        [task_space=pickandplace|pickandplace2] [steps=100] [repeats=3] [trace=DIR (mjx only)]
 
-engine mjx: jit(vmap(env.step)) under lax.scan for --steps actions, random actions, on JAX's
+engine mjx: jit(vmap(env.step)) under lax.scan for `steps` actions, random actions, on JAX's
 default device (the GPU where there is one). engine c: MuJoCo's C engine, one MjData per env,
 one thread, the same core (envs/fetch/cengine.py), random actions. Compilation and a warm-up are
 excluded. Episodes are not reset (the step does not auto-reset; physics keeps running after
@@ -12,16 +13,17 @@ success), which does not change the cost of a step. Writes a JSON list of record
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
 import time
+from types import SimpleNamespace
 
 import jax
 import numpy as np
 
 from envs.fetch.core import N_SUBSTEPS
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_int, parse_int_list, run
 
 
 def bench_mjx(name: str, n: int, steps: int, repeats: int, trace: str | None = None) -> dict:
@@ -64,7 +66,7 @@ def bench_mjx(name: str, n: int, steps: int, repeats: int, trace: str | None = N
     if trace:  # device kernels of one more rollout, summed by name (where the step's time goes)
         from pathlib import Path
 
-        from experiments.profile_env import trace_kernels
+        from experiments.bench.profile_env import trace_kernels
 
         out = Path(trace) / f"{name}-{n}"
         compiled = rollout.lower(key, state).compile()
@@ -108,22 +110,22 @@ def bench_c(name: str, n: int, steps: int, repeats: int) -> dict:
             "cpu": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
 
 
+KEYS = ("engine", "task_space", "envs", "steps", "repeats", "out", "trace")
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--engine", choices=["mjx", "c"], required=True)
-    ap.add_argument("--task-space", default="pickandplace2", choices=["pickandplace", "pickandplace2"])
-    ap.add_argument("--envs", default="1,64,512,4096", help="comma-separated numbers of parallel envs")
-    ap.add_argument("--steps", type=int, default=100, help="actions per timed rollout")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", default=None, help="JSON output path (default: print only)")
-    ap.add_argument("--trace", default=None, metavar="DIR",
-                    help="mjx: also profile one rollout per size and add its kernel table (per physics substep)")
-    args = ap.parse_args(argv)
-    sizes = [int(s) for s in args.envs.split(",") if s]
-    if not sizes or min(sizes) < 1:
-        ap.error("--envs needs positive integers")
+    a = key_values(os.sys.argv[1:] if argv is None else argv, KEYS, required=("engine",))
+    args = SimpleNamespace(
+        engine=parse_choice("engine", a["engine"], ("mjx", "c")),
+        task_space=parse_choice("task_space", a.get("task_space", "pickandplace2"), ("pickandplace", "pickandplace2")),
+        steps=parse_int("steps", a.get("steps", "100"), minimum=1),
+        repeats=parse_int("repeats", a.get("repeats", "3"), minimum=1),
+        out=a.get("out"), trace=a.get("trace"))
+    sizes = parse_int_list("envs", a.get("envs", "1,64,512,4096"), minimum=1)
+    if not sizes:
+        raise UsageError("envs needs positive integers")
     if args.trace and args.engine != "mjx":
-        ap.error("--trace is for --engine mjx")
+        raise UsageError("trace is for engine=mjx")
     records = []
     for n in sizes:
         if args.engine == "mjx":
@@ -141,4 +143,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

@@ -1,10 +1,10 @@
 """Where the time of one batched MiniGrid step goes: component timings and a GPU kernel profile.
 
-    python -m experiments.profile_env [--env lockedroom] [--log2 16] [--steps 64] [--repeats 3]
-        [--parts all|raw,observe,...] [--trace 1] --out DIR
+    python -m experiments.bench.profile_env out=DIR [env=lockedroom] [log2=16] [steps=64] [repeats=3]
+        [stochastic=false] [parts=all|raw,observe,...] [trace=1]
 
-Each part is a jitted `lax.scan` of `--steps` steps over 2^log2 envs (random actions, best of
-`--repeats` timed calls after a compile call), reported as ns per env-step and steps/s:
+Each part is a jitted `lax.scan` of `steps` steps over 2^log2 envs (random actions, best of
+`repeats` timed calls after a compile call), reported as ns per env-step and steps/s:
 
 - `apply`: the action rules and the stochastic drop only (`core.apply_action`, `stochastic_drop`);
   `apply_nodrop`: the action rules alone (what a deterministic env would pay without the drop);
@@ -17,7 +17,7 @@ Each part is a jitted `lax.scan` of `--steps` steps over 2^log2 envs (random act
 - `raw`: `vmap(env.step)` without reset; `autoreset`: `AutoReset.batch_step` (the bench's `ours`);
 - `mrbt`: the same with `MRBTWrapper(..., "mrbt")` (the bench's `ours+mrbt`).
 
-With `--trace 1` the `autoreset` and `mrbt` rollouts run once more under `jax.profiler.trace`
+With `trace=1` the `autoreset` and `mrbt` rollouts run once more under `jax.profiler.trace`
 with a Perfetto trace; the device events are summed by name into `<out>/kernels-<part>.json`
 (top kernels, their share of device time, launches per step), and the optimised HLO of each
 is written as `<out>/hlo-<part>.txt.gz` so that fusion names can be looked up.
@@ -26,7 +26,6 @@ Writes `<out>/profile_env.json` and `<out>/profile_env.md`.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import gzip
 import json
@@ -34,6 +33,7 @@ import os
 import time
 from collections import defaultdict
 from pathlib import Path
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -43,7 +43,8 @@ from envs.minigrid.constants import VIEW_SIZE
 from envs.minigrid.core import apply_action, stochastic_drop
 from envs.minigrid.observation import observe, visibility
 from envs.minigrid.predicates import first_cells_dense, first_cells_segment, predicates
-from experiments.bench_env import device_description, spread_step_counts
+from experiments.bench.env import device_description, spread_step_counts
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_int, parse_list, run
 
 PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "observe_fused", "success", "predicates",
          "predicates_dense", "reset", "raw", "autoreset", "mrbt")
@@ -231,27 +232,27 @@ def to_markdown(res) -> str:
     return "\n".join(lines) + "\n"
 
 
+KEYS = ("out", "env", "log2", "steps", "repeats", "stochastic", "parts", "trace")
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--env", default="lockedroom", choices=["doorkey", "lockedroom", "dronesupplier"])
-    ap.add_argument("--log2", type=int, default=16)
-    ap.add_argument("--steps", type=int, default=64)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--stochastic", action="store_true")
-    ap.add_argument("--parts", default="all", help=f"comma list of {', '.join(PARTS)} (or all)")
-    ap.add_argument("--trace", type=int, default=0, help="1: kernel profile of autoreset and mrbt")
-    ap.add_argument("--out", required=True)
-    args = ap.parse_args(argv)
-    parts = list(PARTS) if args.parts == "all" else [p.strip() for p in args.parts.split(",") if p.strip()]
-    bad = [p for p in parts if p not in PARTS]
-    if bad:
-        ap.error(f"unknown part(s) {bad}; choose from {', '.join(PARTS)}")
-    if not 0 <= args.log2 <= 24:
-        ap.error("--log2 must be in 0..24")
+    argv = list(os.sys.argv[1:] if argv is None else argv)
+    a = key_values(argv, KEYS, required=("out",))
+    args = SimpleNamespace(
+        env=parse_choice("env", a.get("env", "lockedroom"), ("doorkey", "lockedroom", "dronesupplier")),
+        log2=parse_int("log2", a.get("log2", "16"), minimum=0),
+        steps=parse_int("steps", a.get("steps", "64"), minimum=1),
+        repeats=parse_int("repeats", a.get("repeats", "3"), minimum=1),
+        stochastic=parse_bool("stochastic", a.get("stochastic", "false")),
+        trace=parse_bool("trace", a.get("trace", "0")), out=a["out"])
+    parts_text = a.get("parts", "all")
+    parts = list(PARTS) if parts_text == "all" else [parse_choice("parts", p, PARTS) for p in parse_list(parts_text)]
+    if args.log2 > 24:
+        raise UsageError(f"log2 must be in 0..24, got {args.log2}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     n = 1 << args.log2
-    command = "python -m experiments.profile_env " + " ".join(argv if argv is not None else os.sys.argv[1:])
+    command = "python -m experiments.bench.profile_env " + " ".join(argv)
     res = {"device": device_description(), "command": command, "env": args.env, "log2": args.log2,
            "steps": args.steps, "parts": [], "kernels": {}}
     for part in parts:
@@ -267,4 +268,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))

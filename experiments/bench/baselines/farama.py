@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from experiments.baselines.placeholders import import_with_placeholders
+from experiments.bench.baselines.placeholders import import_with_placeholders
 
 FARAMA_IDS = {"doorkey": "MiniGrid-DoorKey-16x16-v0", "lockedroom": "MiniGrid-LockedRoom-v0"}
 _DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))
@@ -127,13 +127,13 @@ class MRBTRewardWrapper(_mrbt_wrapper_base()):
     """Replaces the reward with MRBT reward + binary task reward; the mask goes to info."""
 
     def __init__(self, env, task_space_name: str, spec, z3: bool = False):
-        from experiments.baselines.python_mrbt import PythonMRBT
+        from experiments.bench.baselines.python_mrbt import PythonMRBT
 
         super().__init__(env)
         self.codec = _Codecs.get(task_space_name)
         self.var_names = list(_task_space(task_space_name).task_vars)
         if z3:
-            from experiments.baselines.z3_labels import Z3Labels
+            from experiments.bench.baselines.z3_labels import Z3Labels
 
             self.mrbt = PythonMRBT(spec, evaluate=Z3Labels(spec.space))
         else:

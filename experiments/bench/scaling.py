@@ -1,7 +1,7 @@
 """Multi-device scaling of PPO training (mrbt_jax.sharding): env steps/s on 1, 2, 4, 8 devices.
 
-    python -m experiments.bench_scaling config=lockedroom out=results/bench_scaling
-    python -m experiments.bench_scaling config=lockedroom devices=1,2,4,8 axes=runs,data updates=8
+    python -m experiments.bench.scaling config=lockedroom out=results/bench_scaling
+    python -m experiments.bench.scaling config=lockedroom devices=1,2,4,8 axes=runs,data updates=8
 
 Weak scaling on both mesh axes, each device keeping the one-device work:
 - runs: `seeds` x n runs (ablation mrbt), mesh runs=n;

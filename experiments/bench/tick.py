@@ -1,7 +1,7 @@
 """Compiled-tick throughput: the k = 4 LockedRoom template (experiments/specs/lockedroom.yaml)
 vmapped over 2^10 .. 2^16 trees.
 
-    python -m experiments.bench_tick [out=results/bench_tick] [steps=200] [min_log2=10] [max_log2=16]
+    python -m experiments.bench.tick [out=results/bench_tick] [steps=200] [min_log2=10] [max_log2=16]
 
 Two workloads per batch size, each a jit(vmap) over trees and a lax.scan over `steps` ticks:
 - tick:        random label vectors in, the tick alone;
@@ -101,7 +101,7 @@ def main(argv):
     meta = {"device": str(device), "platform": device.platform, "jax": jax.__version__,
             "python": platform.python_version(), "k": spec.k,
             "spec": str(shipped_spec_path("lockedroom").relative_to(REPO_ROOT)),
-            "command": "python -m experiments.bench_tick " + " ".join(argv)}
+            "command": "python -m experiments.bench.tick " + " ".join(argv)}
     (out / "bench_tick.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     md = [f"# Compiled MRBT tick throughput ({meta['device']}, jax {meta['jax']})", "",
           f"k = {spec.k} LockedRoom template, {steps} ticks per tree per call, best of 3.", "",
