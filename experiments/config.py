@@ -16,8 +16,8 @@ from typing import Any
 
 import yaml
 
-CONFIG_DIR = Path(__file__).parent / "configs"
-SPEC_DIR = Path(__file__).parent / "specs"
+from mrbt_jax.cli import UsageError, key_value_pairs
+from mrbt_jax.spec_files import CONFIG_DIR, read_config_file
 
 DEFAULTS: dict[str, Any] = {
     "config": None,  # name of a file in experiments/configs (or a path); set by the CLI
@@ -103,9 +103,10 @@ def load_config_file(name_or_path: str) -> dict:
     if not path.exists():
         known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
         raise ConfigError(f"no config {name_or_path!r} ({path}); known configs: {', '.join(known)}")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: a config file must be a mapping")
+    try:
+        data = read_config_file(path)
+    except ValueError as e:  # not a mapping
+        raise ConfigError(str(e)) from None
     return _numbers(data)
 
 
@@ -120,13 +121,13 @@ def _numbers(value):
 
 
 def parse_overrides(argv: list[str]) -> list[tuple[str, Any]]:
-    out = []
-    for arg in argv:
-        if "=" not in arg:
-            raise ConfigError(f"argument {arg!r} is not key=value; valid keys: {', '.join(valid_keys())}")
-        k, v = arg.split("=", 1)
-        out.append((k.strip(), _parse_value(v)))
-    return out
+    """`key=value` arguments (mrbt_jax.cli) with YAML-read values; the keys are checked by `_set`
+    (dotted ones reach into `ppo.` and `env_kwargs.`)."""
+    try:
+        pairs = key_value_pairs(argv)
+    except UsageError as e:
+        raise ConfigError(f"{e.message}; valid keys: {', '.join(valid_keys())}") from None
+    return [(k, _parse_value(v)) for k, v in pairs]
 
 
 def resolve_config(argv: list[str]) -> dict:

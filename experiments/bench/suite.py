@@ -45,6 +45,8 @@ import time
 import warnings
 from pathlib import Path
 
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, parse_int_list, run
+
 WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
 TASKS = ("doorkey", "lockedroom")
 PYTHON_WORKLOADS = ("farama", "farama+mrbt", "farama+mrbt+z3", "farama-vec", "farama-vec+mrbt")
@@ -69,45 +71,27 @@ class BenchError(SystemExit):
 # -- options ------------------------------------------------------------------------------------
 
 def parse_opts(argv):
-    opts = dict(OPTS)
-    for a in argv:
-        k, sep, v = a.partition("=")
-        if not sep or k not in opts:
-            raise BenchError(f"bad option {a!r}; valid: {', '.join(f'{k}=' for k in OPTS)}")
-        opts[k] = v
-    if opts["suite"] not in ("env", "train", "all"):
-        raise BenchError(f"suite={opts['suite']!r}; valid: env, train, all")
-    if opts["order"] not in ("asc", "desc"):
-        raise BenchError(f"order={opts['order']!r}; valid: asc, desc")
-    if opts["device"] not in ("cpu", "gpu"):
-        raise BenchError(f"device={opts['device']!r}; valid: cpu, gpu")
+    """The options as strings (the suites read them so), each checked with mrbt_jax.cli."""
+    opts = {**OPTS, **key_values(argv, OPTS)}
+    parse_choice("suite", opts["suite"], ("env", "train", "all"))
+    parse_choice("order", opts["order"], ("asc", "desc"))
+    parse_choice("device", opts["device"], ("cpu", "gpu"))
     for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS)):
         bad = [x for x in _list(opts[name]) if x not in valid]
         if bad:
-            raise BenchError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
+            raise UsageError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "repeats", "python_steps",
               "z3_steps", "vector_steps", "train_updates", "train_trace"):
-        try:
-            if int(opts[k]) < (lo := 0 if k in ("min_log2", "train_trace") else 1):
-                raise ValueError
-        except ValueError:
-            raise BenchError(f"{k} must be an int >= {lo}, got {opts[k]!r}") from None
+        parse_int(k, opts[k], minimum=0 if k in ("min_log2", "train_trace") else 1)
     for k in ("log2s", "train_log2s"):
-        try:
-            if any(int(x) < 0 for x in _list(opts[k])):
-                raise ValueError
-        except ValueError:
-            raise BenchError(f"{k} must be a comma list of ints >= 0, got {opts[k]!r}") from None
+        parse_int_list(k, opts[k], minimum=0)
     from mrbt_jax.networks import COMPUTE_DTYPES
 
     bad = [x for x in _list(opts["train_dtypes"]) if x not in COMPUTE_DTYPES]
     if bad or not _list(opts["train_dtypes"]):
-        raise BenchError(f"train_dtypes: unknown {bad}; valid: {', '.join(COMPUTE_DTYPES)}")
+        raise UsageError(f"train_dtypes: unknown {bad}; valid: {', '.join(COMPUTE_DTYPES)}")
     for k in ("budget_s", "train_budget_s"):
-        try:
-            float(opts[k])
-        except ValueError:
-            raise BenchError(f"{k} must be a number of seconds, got {opts[k]!r}") from None
+        parse_float(k, opts[k])
     return opts
 
 
@@ -158,10 +142,12 @@ def make_base_env(task):
 
 def spec_for(task):
     """(spec, where it came from): the shipped experiments/specs/<task>.yaml."""
-    from mrbt_jax.spec import load_spec, shipped_spec_path
+    import envs  # noqa: F401  (registers the task space the spec names)
+    from mrbt_jax.spec import load_spec
+    from mrbt_jax.spec_files import REPO_ROOT, shipped_spec_path
 
     path = shipped_spec_path(task)
-    return load_spec(path), str(path.relative_to(Path(__file__).parent.parent))
+    return load_spec(path), str(path.relative_to(REPO_ROOT))
 
 
 def spec_mapping(spec):
@@ -171,8 +157,8 @@ def spec_mapping(spec):
 def make_ours(task, n, steps, mrbt, autoreset=True):
     import jax
 
-    from experiments.baselines.jax_peers import Rollout, random_scan
-    from experiments.bench_env import spread_step_counts
+    from experiments.bench.baselines.jax_peers import Rollout, random_scan
+    from experiments.bench.env import spread_step_counts
     from mrbt_jax.wrappers import AutoReset, MRBTWrapper, batch_step_of
 
     env = make_base_env(task)
@@ -205,7 +191,7 @@ def make_ours(task, n, steps, mrbt, autoreset=True):
 
 
 def make_rollout(workload, task, n, steps, autoreset):
-    from experiments.baselines import jax_peers
+    from experiments.bench.baselines import jax_peers
 
     if workload == "ours":
         return make_ours(task, n, steps, mrbt=False, autoreset=autoreset)
@@ -348,7 +334,7 @@ def env_suite(opts, log, checkpoint=lambda rows: None):
 
 
 def python_suite(opts, log):
-    from experiments.baselines import farama
+    from experiments.bench.baselines import farama
 
     rows, notes = [], []
     tasks, steps = _list(opts["tasks"]), int(opts["python_steps"])
@@ -472,7 +458,7 @@ def trace_train_call(compiled, rs, params, out: Path, updates: int):
     name (top 25, per update) into `out/kernels.json`, the optimised HLO beside it."""
     import jax
 
-    from experiments.profile_env import trace_kernels
+    from experiments.bench.profile_env import trace_kernels
 
     table, rs = trace_kernels(lambda: jax.block_until_ready(compiled(rs, params))[0], compiled, out,
                               out / "hlo.txt.gz", updates, top=25)
@@ -709,7 +695,7 @@ def main(argv=None, log=print):
         result["rows"] += rows
         result["notes"] += notes
         meta["train"] = m
-    meta["placeholders"] = __import__("experiments.baselines.placeholders", fromlist=["x"]).placeholders_in_use()
+    meta["placeholders"] = __import__("experiments.bench.baselines.placeholders", fromlist=["x"]).placeholders_in_use()
     meta["total_s"] = time.perf_counter() - t_start
     write_reports(result, out, log)
     (out / "bench.partial.json").unlink(missing_ok=True)
@@ -718,4 +704,4 @@ def main(argv=None, log=print):
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run(main, doc=__doc__))
