@@ -147,10 +147,12 @@ def device_name(device: str) -> str:
     return device.split(" ")[0] if device else ""
 
 
-def engine_name(task_space: str, env_kwargs: dict) -> str:
+def engine_name(task_space: str, env_kwargs: dict, recorded: str | None = None) -> str:
+    """The physics engine a run used: what the run folder recorded (since engine=auto), else the
+    option it was given (the default was MJX before 2026-12-20)."""
     if task_space in MINIGRID:
         return "minigrid"
-    return str(env_kwargs.get("engine", "mjx"))
+    return str(recorded or env_kwargs.get("engine", "mjx"))
 
 
 def ppo_overrides(preset: str, given: dict) -> dict:
@@ -168,14 +170,14 @@ def compact(mapping: dict) -> str:
     return ";".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}" for k, v in sorted(mapping.items()))
 
 
-def setting_columns(cfg: dict, resolved_ppo: dict, spec: str, device: str) -> dict:
+def setting_columns(cfg: dict, resolved_ppo: dict, spec: str, device: str, engine: str | None = None) -> dict:
     """The columns that say how a run was made, shared by every row of a folder."""
     env_kwargs = dict(cfg.get("env_kwargs") or {})
     return {"config": cfg["config"], "task_space": cfg["env"], "stochastic": bool(cfg["stochastic"]),
             "total_steps": int(cfg["total_steps"]), "preset": cfg["preset"],
             **{k: resolved_ppo[k] for k in ("num_envs", "num_steps", "minibatch_size", "update_epochs", "norm_adv")},
             "ppo_overrides": compact(ppo_overrides(cfg["preset"], dict(cfg.get("ppo") or {}))),
-            "engine": engine_name(cfg["env"], env_kwargs), "goal_obs": bool(env_kwargs.get("goal_obs", False)),
+            "engine": engine_name(cfg["env"], env_kwargs, engine), "goal_obs": bool(env_kwargs.get("goal_obs", False)),
             "env_kwargs": compact(env_kwargs), "spec": Path(spec).stem if spec else "", "device": device_name(device)}
 
 
@@ -279,7 +281,8 @@ def read_run_folder(folder: Path) -> tuple[list[dict], list[dict]]:
     meta = read_yaml(folder / "config.yaml")
     cfg, seeds = meta["config"], int(meta["seeds"])
     summary = read_json(folder / "summary.json")
-    shared = {**setting_columns(cfg, meta["ppo"], meta.get("spec", ""), meta.get("device", summary.get("device", ""))),
+    shared = {**setting_columns(cfg, meta["ppo"], meta.get("spec", ""), meta.get("device", summary.get("device", "")),
+                                meta.get("engine") or summary.get("engine")),
               **program_columns(summary)}
     shared["commit"], shared["date"] = git_provenance(folder)
     num_envs = int(shared["num_envs"])
