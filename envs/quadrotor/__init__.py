@@ -1,0 +1,1 @@
+"""Quadrotor transfer of DroneSupplier (see README.md)."""
