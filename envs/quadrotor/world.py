@@ -63,9 +63,14 @@ class World:
                          for x, y in self.walls], np.float64).reshape(-1, 6)
 
     def obstacle_aabbs(self) -> np.ndarray:
-        """float[n, 2, 3]: (min corner, max corner) of each obstacle volume."""
-        b = self.obstacle_boxes()
-        return np.stack([b[:, :3] - b[:, 3:], b[:, :3] + b[:, 3:]], axis=1)
+        """float[n, 2, 3]: (min corner, max corner) of each obstacle volume (cached; read-only)."""
+        cached = self.__dict__.get("_aabbs")
+        if cached is None:
+            b = self.obstacle_boxes()
+            cached = np.stack([b[:, :3] - b[:, 3:], b[:, :3] + b[:, 3:]], axis=1)
+            cached.setflags(write=False)
+            object.__setattr__(self, "_aabbs", cached)
+        return cached
 
     def cell_center(self, x, y) -> np.ndarray:
         return np.array([(x + 0.5) * self.cell_size, -(y + 0.5) * self.cell_size, self.altitude])
@@ -87,7 +92,8 @@ class World:
         """bool[...]: the drone's bounding sphere at world positions float[..., 3] touches an
         obstacle volume, or the drone is below MIN_ALTITUDE."""
         pos = np.asarray(pos, np.float64)
-        lo, hi = self.obstacle_aabbs()[:, 0], self.obstacle_aabbs()[:, 1]  # [n, 3]
+        aabbs = self.obstacle_aabbs()
+        lo, hi = aabbs[:, 0], aabbs[:, 1]  # [n, 3]
         p = pos[..., None, :]
         nearest = np.clip(p, lo, hi)
         d2 = np.sum((p - nearest) ** 2, axis=-1)

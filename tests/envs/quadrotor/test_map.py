@@ -14,8 +14,9 @@ from envs.quadrotor.world import (CELL_SIZE, DRONE_RADIUS, MapMismatch, check_ag
 def test_walls_equal_the_grid():
     world = world_from_layout()
     env = DroneSupplier()
+    reset = jax.jit(env.reset)
     for seed in range(3):  # doors are sampled per episode; walls never move
-        _, state = env.reset(jax.random.key(seed))
+        _, state = reset(jax.random.key(seed))
         walls = grid_walls(state.grid)
         # outer wall 4 * 24 - 4 = 92 cells, plus the 19 obstacle cells of which (1, 23) and (2, 23) lie on it
         assert len(world.walls) == len(walls) == 92 + 19 - 2
@@ -38,8 +39,7 @@ def test_walls_equal_the_grid():
 
 def test_mismatch_and_geometry():
     world = world_from_layout()
-    _, state = DroneSupplier().reset(jax.random.key(0))
-    grid = np.asarray(state.grid).copy()
+    grid = np.asarray(DroneSupplier()._base).copy()  # the grid every episode starts from
     grid[5, 5] = grid[0, 0]  # one more wall in the grid
     with pytest.raises(MapMismatch):
         check_against_grid(world, grid)

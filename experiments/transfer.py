@@ -1,0 +1,283 @@
+"""Transfer study: the DroneSupplier policies of a run folder flown on the MuJoCo quadrotor.
+
+    python -m experiments.transfer run=<run folder> [episodes=100] [settings=deterministic,stochastic]
+        [masks=paper|mrbt|none] [greedy=false] [seed=0] [time_limit=600] [wind=3.0] [winds=0,2,4,6]
+        [gif=true] [gif_run=<run index>] [layout=<drone_supplier.json>] [out=<folder>]
+
+Every ablation and seed of the run folder is deployed (envs/quadrotor/deploy.py) for `episodes`
+episodes per setting: `deterministic` (no wind, no sensor noise, no key drop) and `stochastic`
+(wind gusts of std `wind` m/s, sensor noise, the grid's key drop with p = 0.05; magnitudes in
+envs/quadrotor/flight.py). `winds=` adds one stochastic setting per wind strength (the curve of
+success over disturbance). masks=paper gives the MRBT's action masks to the RBT and MRBT policies
+and none to Task and Procedure (the paper's deployment); masks=mrbt gives them to every policy,
+masks=none to none. Episode keys depend on the seed and the setting, not the ablation, so all
+ablations of a seed fly the same missions and door layouts.
+
+Writes <out>/transfer.json, <out>/transfer.md (success, collisions, limits, mean flight time per
+seed and mean over seeds, beside the paper's AirSim numbers) and <out>/transfer.gif (one
+deterministic flight with the grid view beside it; gif=false skips it). `out` defaults to
+<run>/transfer. Bad input (not a DroneSupplier run folder, no checkpoint, a map that disagrees
+with the grid's walls, a checkpoint that does not fit the run's config) is a one-line error
+before any flight, exit status 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+KEYS = {"run", "episodes", "settings", "masks", "greedy", "seed", "time_limit", "wind", "winds", "gif",
+        "gif_run", "layout", "out"}
+SETTINGS = ("deterministic", "stochastic")
+MASKS = ("paper", "mrbt", "none")
+DROP_PROB = 0.05
+#: the paper's AirSim transfer table: (deterministic, stochastic) success over 100 episodes
+PAPER = {"task": (0.00, 0.00), "procedure": (0.05, 0.57), "rbt": (0.94, 0.45), "mrbt": (0.97, 0.94)}
+USAGE = ("usage: python -m experiments.transfer run=<folder> [episodes=100] [settings=deterministic,stochastic] "
+         "[masks=paper|mrbt|none] [greedy=false] [seed=0] [time_limit=600] [wind=3.0] [winds=0,2,4] [gif=true] "
+         "[gif_run=<i>] [layout=<json>] [out=<folder>]")
+
+
+class BadInput(Exception):
+    pass
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _list(v) -> list[str]:
+    if isinstance(v, (list, tuple)):
+        return [str(x) for x in v]
+    return [s for s in str(v).split(",") if s]
+
+
+def parse_args(argv) -> dict:
+    from experiments.config import ConfigError, parse_overrides
+
+    try:
+        args = dict(parse_overrides(argv))
+    except ConfigError as e:
+        raise BadInput(f"{e}; {USAGE}") from None
+    unknown = set(args) - KEYS
+    if unknown or "run" not in args:
+        raise BadInput(USAGE + (f"; unknown keys: {', '.join(sorted(unknown))}" if unknown else "; run= is required"))
+    a = {"episodes": 100, "settings": list(SETTINGS), "masks": "paper", "greedy": False, "seed": 0,
+         "time_limit": 600.0, "wind": 3.0, "winds": [], "gif": True, "gif_run": None, "layout": None, "out": None,
+         **args}
+    a["settings"] = _list(a["settings"])
+    if not a["settings"] or any(s not in SETTINGS for s in a["settings"]):
+        raise BadInput(f"settings={args.get('settings')!r}: a comma list of {', '.join(SETTINGS)}")
+    try:
+        a["winds"] = [float(w) for w in _list(a["winds"])]
+    except ValueError:
+        raise BadInput(f"winds={args['winds']!r}: a comma list of wind strengths in m/s") from None
+    checks = {"episodes": (lambda v: _is_int(v) and v > 0, "a positive int"), "seed": (_is_int, "an int"),
+              "greedy": (lambda v: isinstance(v, bool), "true or false"),
+              "gif": (lambda v: isinstance(v, bool), "true or false"),
+              "time_limit": (lambda v: _num(v) and v > 0, "a positive number of seconds"),
+              "wind": (lambda v: _num(v) and v >= 0, "a wind std >= 0 in m/s"),
+              "gif_run": (lambda v: v is None or (_is_int(v) and v >= 0), "a run index >= 0"),
+              "masks": (lambda v: v in MASKS, " | ".join(MASKS))}
+    for k, (ok, wanted) in checks.items():
+        if not ok(a[k]):
+            raise BadInput(f"{k} must be {wanted}, got {a[k]!r}")
+    if any(w < 0 for w in a["winds"]):
+        raise BadInput("winds must be >= 0")
+    return a
+
+
+def check_run_folder(run_dir: Path, layout: str | None):
+    """Everything that can be checked before building the study: returns (saved config, world)."""
+    from envs.minigrid.dronesupplier import DroneSupplier
+    from envs.minigrid.dronesupplier_layout import load_layout
+    from envs.quadrotor.world import MapMismatch, check_against_grid, world_from_layout
+    from experiments import checkpoint
+
+    if not (run_dir / "config.yaml").is_file():
+        raise BadInput(f"run={run_dir}: not a run folder of experiments.run (no config.yaml)")
+    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    env = (saved or {}).get("config", {}).get("env")
+    if env != "dronesupplier":
+        raise BadInput(f"run={run_dir}: not a DroneSupplier run folder (env={env}); the transfer study flies "
+                       f"DroneSupplier policies only")
+    if checkpoint.latest(run_dir) is None:
+        raise BadInput(f"run={run_dir}: no checkpoint (checkpoints/<n>/state and metrics.npz)")
+    try:
+        lay = load_layout(str(layout)) if layout else load_layout()
+    except (OSError, ValueError, KeyError) as e:
+        raise BadInput(f"layout={layout}: cannot read the layout: {e}") from None
+    world = world_from_layout(lay)
+    grid_env = DroneSupplier(**saved["config"].get("env_kwargs", {}))
+    try:
+        check_against_grid(world, grid_env._base)
+    except MapMismatch as e:
+        raise BadInput(f"map/layout mismatch: the 3-D map{' of ' + str(layout) if layout else ''} and the "
+                       f"run's DroneSupplier grid disagree: {e}") from None
+    return saved, world
+
+
+def restore_study(run_dir: Path, saved: dict):
+    from experiments import checkpoint
+    from experiments.study import build_study, load_run_spec
+
+    study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))
+    found = checkpoint.latest(run_dir)
+    try:
+        rs, _ = checkpoint.restore(found[1], study.abstract_state())
+    except Exception as e:  # shapes of another config, a truncated write, ...
+        raise BadInput(f"run={run_dir}: checkpoint {found[1].name} does not fit the run's config: "
+                       f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+    spec, spec_path = load_run_spec(study.cfg, study.base_env.task_space.name)
+    return study, rs, found[0], spec, spec_path
+
+
+def _mean_std(xs):
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return None, None
+    return float(np.mean(xs)), float(np.std(xs))
+
+
+def aggregate(per_run: list[dict], ablations) -> dict:
+    out = {}
+    for a in ablations:
+        rows = [r for r in per_run if r["ablation"] == a]
+        agg = {"seeds": len(rows)}
+        for k in ("success", "collisions", "time_limit", "step_limit", "mean_flight_time_s",
+                  "mean_flight_time_success_s"):
+            agg[k], agg[k + "_std"] = _mean_std([r[k] for r in rows])
+        out[a] = agg
+    return out
+
+
+def _fmt(v, std=None, digits=2):
+    if v is None:
+        return "-"
+    s = f"{v:.{digits}f}"
+    return s + (f" ± {std:.{digits}f}" if std else "")
+
+
+def markdown(result: dict) -> str:
+    lines = [f"# Transfer study: {result['run']}", "",
+             f"{result['episodes']} episodes per run and setting; masks={result['masks']}; greedy={result['greedy']}; "
+             f"checkpoint after {result['updates']} updates; flight-time limit {result['time_limit_s']:.0f} s; "
+             f"cell {result['cell_size_m']} m. Flight times in simulated seconds. Paper: AirSim, 100 episodes.", ""]
+    for name, s in result["settings"].items():
+        d = s["disturbance"]
+        lines += [f"## {name}", "",
+                  f"wind std {d['wind_std']} m/s, position noise {d['pos_noise']} m, attitude noise "
+                  f"{np.degrees(d['att_noise']):.1f} deg, key drop p = {s['drop_prob']}", "",
+                  "| ablation | success | collisions | time limit | step limit | flight time, success (s) | "
+                  "flight time, all (s) | paper |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for a, g in s["per_ablation"].items():
+            paper = PAPER.get(a)
+            col = {"deterministic": 0, "stochastic": 1}.get(name.split(" ")[0])
+            p = f"{paper[col]:.2f}" if paper and col is not None else "-"
+            lines.append(f"| {a} | {_fmt(g['success'], g['success_std'])} | {_fmt(g['collisions'])} | "
+                         f"{_fmt(g['time_limit'])} | {_fmt(g['step_limit'])} | "
+                         f"{_fmt(g['mean_flight_time_success_s'], None, 1)} | {_fmt(g['mean_flight_time_s'], None, 1)} "
+                         f"| {p} |")
+        lines += ["", "| ablation | seed | masked | success | collisions | flight time, success (s) | "
+                      "flight time, all (s) | grid steps | wall (s) |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in s["per_run"]:
+            lines.append(f"| {r['ablation']} | {r['seed']} | {r['masked']} | {r['success']:.2f} | "
+                         f"{r['collisions']:.2f} | {_fmt(r['mean_flight_time_success_s'], None, 1)} | "
+                         f"{r['mean_flight_time_s']:.1f} | {r['mean_grid_steps']:.1f} | {r['wall_s']:.1f} |")
+        lines.append("")
+    if "gif" in result:
+        g = result["gif"]
+        lines += [f"GIF: `{Path(g['path']).name}` (run {g['run']}, {g['ablation']} seed {g['seed']}, "
+                  f"{g['setting']}, outcome {g['outcome']})", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        args = parse_args(argv)
+        run_dir = Path(str(args["run"]))
+        saved, world = check_run_folder(run_dir, args["layout"])
+        study, rs, updates, spec, spec_path = restore_study(run_dir, saved)
+        labels = study.run_labels()
+        if args["gif_run"] is not None and args["gif_run"] >= study.num_runs:
+            raise BadInput(f"gif_run={args['gif_run']}, but the run folder holds {study.num_runs} runs "
+                           f"(0..{study.num_runs - 1})")
+    except BadInput as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    return run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels)
+
+
+def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels):
+    import jax
+
+    from envs.minigrid.dronesupplier import DroneSupplier
+    from envs.quadrotor.deploy import OUTCOMES, Deployment, summarize
+    from envs.quadrotor.flight import DETERMINISTIC, STOCHASTIC
+
+    out_dir = Path(args["out"]) if args["out"] else run_dir / "transfer"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    base = DroneSupplier(**study.cfg.get("env_kwargs", {}))
+    dep = Deployment(study.trainer, spec, world=world, base_env=base, greedy=args["greedy"],
+                     time_limit=float(args["time_limit"]))
+    settings = [(s, STOCHASTIC.scaled_wind(args["wind"]) if s == "stochastic" else DETERMINISTIC,
+                 DROP_PROB if s == "stochastic" else 0.0) for s in args["settings"]]
+    settings += [(f"stochastic wind={w:g}", STOCHASTIC.scaled_wind(w), DROP_PROB) for w in args["winds"]]
+    gif_run = args["gif_run"]
+    if gif_run is None:
+        gif_run = next((i for i, (a, _) in enumerate(labels) if a == "mrbt"), 0)
+    result = {"run": str(run_dir), "updates": updates, "spec": spec_path, "episodes": args["episodes"],
+              "masks": args["masks"], "greedy": args["greedy"], "time_limit_s": float(args["time_limit"]),
+              "cell_size_m": world.cell_size, "altitude_m": world.altitude, "outcomes": list(OUTCOMES),
+              "paper": {a: {"deterministic": v[0], "stochastic": v[1]} for a, v in PAPER.items()}, "settings": {}}
+    trace = None
+    for si, (name, dist, drop) in enumerate(settings):
+        per_run = []
+        for i, (ablation, seed) in enumerate(labels):
+            masked = args["masks"] == "mrbt" or (args["masks"] == "paper" and ablation in ("rbt", "mrbt"))
+            params = jax.tree_util.tree_map(lambda x: x[i], rs.params)
+            k = args["seed"] + 300_000 + 1_000 * si + seed  # the same episodes for every ablation of a seed
+            want_trace = args["gif"] and si == 0 and i == gif_run
+            t0 = time.perf_counter()
+            out = dep.run(params, jax.random.key(k), args["episodes"], disturbance=dist, drop_prob=drop,
+                          masked=masked, seed=k, trace_episode=0 if want_trace else None)
+            row = {"ablation": ablation, "seed": seed, "masked": masked, **summarize(out),
+                   "wall_s": round(time.perf_counter() - t0, 2),
+                   "outcome_counts": {o: int(np.sum(out["outcome"] == j)) for j, o in enumerate(OUTCOMES)}}
+            per_run.append(row)
+            if want_trace:
+                trace = (out["trace"], i, ablation, seed, name, OUTCOMES[int(out["outcome"][0])])
+            print(f"{name:>24} {ablation:>9} seed {seed}: success {row['success']:.2f} collisions "
+                  f"{row['collisions']:.2f} flight {row['mean_flight_time_s']:.1f} s  ({row['wall_s']:.1f} s wall)",
+                  file=sys.stderr)
+        result["settings"][name] = {"disturbance": dataclasses.asdict(dist), "drop_prob": drop, "per_run": per_run,
+                                    "per_ablation": aggregate(per_run, study.ablations)}
+    if trace is not None:
+        from envs.minigrid.render import write_gif
+        from envs.quadrotor.render import flight_frames
+
+        tr, i, ablation, seed, name, outcome = trace
+        path = out_dir / "transfer.gif"
+        write_gif(path, flight_frames(world, tr), fps=8)
+        result["gif"] = {"path": str(path), "run": i, "ablation": ablation, "seed": seed, "setting": name,
+                         "outcome": outcome, "flight_time_s": tr.times[-1] if tr.times else 0.0}
+    (out_dir / "transfer.json").write_text(json.dumps(result, indent=2))
+    (out_dir / "transfer.md").write_text(markdown(result))
+    print(markdown(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

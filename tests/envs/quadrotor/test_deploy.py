@@ -1,0 +1,101 @@
+"""One deployed episode end to end, and the transfer CLI's bad-input errors (exit 2, one line,
+before any flight)."""
+
+import json
+import math
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+import yaml
+
+from envs.quadrotor.deploy import COLLISION, OUTCOMES, SUCCESS, TIME_LIMIT, Deployment, summarize
+from envs.quadrotor.flight import STOCHASTIC
+from experiments import transfer
+
+
+def test_one_deployed_episode(mrbt_run_folder):
+    saved, world = transfer.check_run_folder(mrbt_run_folder, None)
+    study, rs, updates, spec, _ = transfer.restore_study(mrbt_run_folder, saved)
+    assert study.ablations == ("mrbt",) and updates == 0
+    params = jax.tree_util.tree_map(lambda x: x[0], rs.params)
+    dep = Deployment(study.trainer, spec, world=world, time_limit=30.0)
+    out = dep.run(params, jax.random.key(0), 1, masked=True, trace_episode=0)
+    s = summarize(out)
+    # a random policy under the MRBT mask flies only where the grid lets it: no collision, and it
+    # runs into the flight-time limit (or, unlikely, succeeds) after several grid steps and flights
+    assert out["outcome"][0] in (TIME_LIMIT, SUCCESS), OUTCOMES[out["outcome"][0]]
+    assert out["outcome"][0] != COLLISION
+    assert out["grid_steps"][0] >= 5 and out["flights"][0] >= 3, s
+    assert math.isclose(out["flight_time"][0], 30.0, abs_tol=0.02) or out["outcome"][0] == SUCCESS
+    tr = out["trace"]
+    assert len(tr.grid_states) == out["grid_steps"][0]
+    # the drone stays at flight altitude and inside the map
+    poses = np.array(tr.poses)
+    assert np.all(np.abs(poses[:, 2] - world.altitude) < 0.2)
+    assert not world.collides(poses[:, :3]).any()
+
+
+def _run(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        transfer.main([str(a) for a in argv])
+    err = capsys.readouterr().err.strip()
+    return e.value.code, err
+
+
+def _fake_run(path: Path, env="dronesupplier", checkpoint=True) -> Path:
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text(yaml.safe_dump({"config": {"env": env, "env_kwargs": {}}, "seeds": 1}))
+    if checkpoint:  # what checkpoint.latest looks for; the map check comes before any restore
+        step = path / "checkpoints" / "00000001"
+        (step / "state").mkdir(parents=True)
+        np.savez(step / "metrics.npz")
+    return path
+
+
+def test_bad_input(tmp_path, capsys):
+    code, err = _run([f"run={tmp_path / 'nothing'}"], capsys)
+    assert code == 2 and "no config.yaml" in err and len(err.splitlines()) == 1
+    code, err = _run([f"run={_fake_run(tmp_path / 'dk', env='doorkey')}"], capsys)
+    assert code == 2 and "not a DroneSupplier run folder (env=doorkey)" in err and len(err.splitlines()) == 1
+    code, err = _run([f"run={_fake_run(tmp_path / 'nockpt', checkpoint=False)}"], capsys)
+    assert code == 2 and "no checkpoint" in err and len(err.splitlines()) == 1
+    # a layout file with one more obstacle cell than the grid's
+    from envs.minigrid.dronesupplier_layout import _CANDIDATES
+
+    data = json.loads(next(p for p in _CANDIDATES if p.exists()).read_text())
+    data["obstacle_cells_xy"].append([5, 5])
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(data))
+    code, err = _run([f"run={_fake_run(tmp_path / 'ds')}", f"layout={other}"], capsys)
+    assert code == 2 and "map/layout mismatch" in err and "(5, 5)" in err and len(err.splitlines()) == 1
+    code, err = _run([f"run={tmp_path / 'ds'}", "episodes=0"], capsys)
+    assert code == 2 and "episodes must be" in err
+    code, err = _run([f"run={tmp_path / 'ds'}", "colour=red"], capsys)
+    assert code == 2 and "unknown keys: colour" in err
+
+
+def test_checkpoint_of_another_config(tmp_path, capsys, mrbt_run_folder):
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(mrbt_run_folder, bad)
+    saved = yaml.safe_load((bad / "config.yaml").read_text())
+    saved["config"]["ppo"] = {**saved["config"].get("ppo", {}), "mission_encoding": "onehot"}
+    (bad / "config.yaml").write_text(yaml.safe_dump(saved))
+    code, err = _run([f"run={bad}"], capsys)
+    assert code == 2 and "does not fit the run's config" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_transfer_cli_end_to_end(mrbt_run_folder, tmp_path):
+    out = tmp_path / "out"
+    res = transfer.main([f"run={mrbt_run_folder}", "episodes=2", "time_limit=20", f"out={out}", "winds=6"])
+    assert set(res["settings"]) == {"deterministic", "stochastic", "stochastic wind=6"}
+    for f in ("transfer.json", "transfer.md", "transfer.gif"):
+        assert (out / f).is_file()
+    row = res["settings"]["stochastic"]["per_run"][0]
+    assert row["episodes"] == 2 and row["masked"] is True
+    assert "| mrbt |" in (out / "transfer.md").read_text()
+    assert res["settings"]["stochastic"]["disturbance"]["wind_std"] == STOCHASTIC.wind_std
