@@ -2,7 +2,7 @@
 
     python -m experiments.transfer run=<run folder> [episodes=100] [settings=deterministic,stochastic]
         [masks=paper|mrbt|none] [greedy=false] [seed=0] [time_limit=600] [wind=3.0] [winds=0,2,4,6]
-        [gif=true] [gif_run=<run index>] [layout=<drone_supplier.json>] [out=<folder>]
+        [gif=true] [gif_run=<run index>] [layout=<drone_supplier.json>] [out=<folder>] [expert=false]
 
 Every ablation and seed of the run folder is deployed (envs/quadrotor/deploy.py) for `episodes`
 episodes per setting: `deterministic` (no wind, no sensor noise, no key drop) and `stochastic`
@@ -10,7 +10,9 @@ episodes per setting: `deterministic` (no wind, no sensor noise, no key drop) an
 envs/quadrotor/flight.py). `winds=` adds one stochastic setting per wind strength (the curve of
 success over disturbance). masks=paper gives the MRBT's action masks to the RBT and MRBT policies
 and none to Task and Procedure (the paper's deployment); masks=mrbt gives them to every policy,
-masks=none to none. Episode keys depend on the seed and the setting, not the ablation, so all
+masks=none to none. expert=true adds a row flown by the scripted grid planner of
+envs/quadrotor/expert.py (not a policy of the run): the ceiling that the flight itself leaves,
+since that planner always succeeds on the grid. Episode keys depend on the seed and the setting, not the ablation, so all
 ablations of a seed fly the same missions and door layouts.
 
 Writes <out>/transfer.json, <out>/transfer.md (success, collisions, limits, mean flight time per
@@ -33,7 +35,7 @@ import numpy as np
 import yaml
 
 KEYS = {"run", "episodes", "settings", "masks", "greedy", "seed", "time_limit", "wind", "winds", "gif",
-        "gif_run", "layout", "out"}
+        "gif_run", "layout", "out", "expert"}
 SETTINGS = ("deterministic", "stochastic")
 MASKS = ("paper", "mrbt", "none")
 DROP_PROB = 0.05
@@ -41,7 +43,7 @@ DROP_PROB = 0.05
 PAPER = {"task": (0.00, 0.00), "procedure": (0.05, 0.57), "rbt": (0.94, 0.45), "mrbt": (0.97, 0.94)}
 USAGE = ("usage: python -m experiments.transfer run=<folder> [episodes=100] [settings=deterministic,stochastic] "
          "[masks=paper|mrbt|none] [greedy=false] [seed=0] [time_limit=600] [wind=3.0] [winds=0,2,4] [gif=true] "
-         "[gif_run=<i>] [layout=<json>] [out=<folder>]")
+         "[gif_run=<i>] [layout=<json>] [out=<folder>] [expert=false]")
 
 
 class BadInput(Exception):
@@ -73,7 +75,7 @@ def parse_args(argv) -> dict:
     if unknown or "run" not in args:
         raise BadInput(USAGE + (f"; unknown keys: {', '.join(sorted(unknown))}" if unknown else "; run= is required"))
     a = {"episodes": 100, "settings": list(SETTINGS), "masks": "paper", "greedy": False, "seed": 0,
-         "time_limit": 600.0, "wind": 3.0, "winds": [], "gif": True, "gif_run": None, "layout": None, "out": None,
+         "time_limit": 600.0, "wind": 3.0, "winds": [], "gif": True, "gif_run": None, "layout": None, "out": None, "expert": False,
          **args}
     a["settings"] = _list(a["settings"])
     if not a["settings"] or any(s not in SETTINGS for s in a["settings"]):
@@ -85,6 +87,7 @@ def parse_args(argv) -> dict:
     checks = {"episodes": (lambda v: _is_int(v) and v > 0, "a positive int"), "seed": (_is_int, "an int"),
               "greedy": (lambda v: isinstance(v, bool), "true or false"),
               "gif": (lambda v: isinstance(v, bool), "true or false"),
+              "expert": (lambda v: isinstance(v, bool), "true or false"),
               "time_limit": (lambda v: _num(v) and v > 0, "a positive number of seconds"),
               "wind": (lambda v: _num(v) and v >= 0, "a wind std >= 0 in m/s"),
               "gif_run": (lambda v: v is None or (_is_int(v) and v >= 0), "a run index >= 0"),
@@ -262,8 +265,19 @@ def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels)
             print(f"{name:>24} {ablation:>9} seed {seed}: success {row['success']:.2f} collisions "
                   f"{row['collisions']:.2f} flight {row['mean_flight_time_s']:.1f} s  ({row['wall_s']:.1f} s wall)",
                   file=sys.stderr)
+        if args["expert"]:
+            from envs.quadrotor.expert import expert_policy
+
+            k = args["seed"] + 300_000 + 1_000 * si + labels[0][1]
+            t0 = time.perf_counter()
+            out = dep.run(None, jax.random.key(k), args["episodes"], disturbance=dist, drop_prob=drop, masked=False,
+                          seed=k, host_policy=expert_policy)
+            per_run.append({"ablation": "expert", "seed": labels[0][1], "masked": False, **summarize(out),
+                            "wall_s": round(time.perf_counter() - t0, 2),
+                            "outcome_counts": {o: int(np.sum(out["outcome"] == j)) for j, o in enumerate(OUTCOMES)}})
+        ablations = tuple(study.ablations) + (("expert",) if args["expert"] else ())
         result["settings"][name] = {"disturbance": dataclasses.asdict(dist), "drop_prob": drop, "per_run": per_run,
-                                    "per_ablation": aggregate(per_run, study.ablations)}
+                                    "per_ablation": aggregate(per_run, ablations)}
     if trace is not None:
         from envs.minigrid.render import write_gif
         from envs.quadrotor.render import flight_frames

@@ -74,7 +74,9 @@ class Deployment:
         self.greedy = bool(greedy)
         self.time_limit = float(time_limit)
         self._reset = jax.jit(jax.vmap(self.wrapper.reset, in_axes=(0, None)))
-        self._decide = jax.jit(self._decide_batch)
+        self._jprepare = jax.jit(self._prepare_batch)
+        self._jpolicy = jax.jit(self._policy_batch)
+        self._jstep = jax.jit(self._step_batch)
 
     # -- the grid side, in JAX ----------------------------------------------------------------
     def _prepare(self, ws: MRBTState, prev_r, first, pos, d, masked):
@@ -87,27 +89,43 @@ class Deployment:
         obs = {**self.base.observe(env), "action_mask": mask}
         return MRBTState(env_state=env, reactive=r, memory=ws.memory), obs
 
-    def _decide_batch(self, params, env_params, key, ws, prev_r, first, pos, d, need, masked):
-        n = pos.shape[0]
-        cur, obs = jax.vmap(self._prepare, in_axes=(0, 0, 0, 0, 0, None))(ws, prev_r, first, pos, d, masked)
-        k_act, k_env = jax.random.split(key)
-        action = self.trainer.policy(params, obs, k_act, self.greedy)
+    def _prepare_batch(self, ws, prev_r, first, pos, d, masked):
+        return jax.vmap(self._prepare, in_axes=(0, 0, 0, 0, 0, None))(ws, prev_r, first, pos, d, masked)
+
+    def _policy_batch(self, params, obs, key):
+        return self.trainer.policy(params, obs, key, self.greedy)
+
+    def _step_batch(self, env_params, key, cur, ws, prev_r, action, need):
+        n = action.shape[0]
         _, new, _, term, trunc, info = jax.vmap(self.wrapper.step, in_axes=(0, 0, 0, None))(
-            jax.random.split(k_env, n), cur, action, env_params)
+            jax.random.split(key, n), cur, action, env_params)
 
         def sel(a, b):
             return jnp.where(need.reshape((n,) + (1,) * (a.ndim - 1)), a, b)
 
         ws_out = jax.tree_util.tree_map(sel, new, ws)
         prev_out = sel(cur.reactive, prev_r)
-        return dict(action=action, ws=ws_out, prev_r=prev_out, success=need & term & info["success"],
+        return dict(ws=ws_out, prev_r=prev_out, success=need & term & info["success"],
                     terminated=need & term, truncated=need & trunc, pos=new.env_state.agent_pos,
-                    dir=new.env_state.agent_dir, key_dropped=need & info["key_dropped"], mask=obs["action_mask"])
+                    dir=new.env_state.agent_dir, key_dropped=need & info["key_dropped"])
+
+    def decide(self, params, env_params, key, ws, prev_r, first, pos, d, need, masked, host_policy=None):
+        """One decision for the episodes of `need`: derive, observe, mask, act, grid-step."""
+        cur, obs = self._jprepare(ws, prev_r, first, pos, d, masked)
+        k_act, k_env = jax.random.split(key)
+        if host_policy is None:
+            action = self._jpolicy(params, obs, k_act)
+        else:  # a host-side policy of the (derived) grid states, e.g. envs.quadrotor.expert
+            action = jnp.asarray(host_policy(cur.env_state), jnp.int32)
+        out = self._jstep(env_params, k_env, cur, ws, prev_r, action, need)
+        return {**out, "action": action, "mask": obs["action_mask"]}
 
     # -- the loop ----------------------------------------------------------------------------------
     def run(self, params, key, episodes: int, disturbance: Disturbance = DETERMINISTIC, drop_prob: float = 0.0,
             masked: bool = True, seed: int = 0, gains=None, trace_episode: int | None = None,
-            trace_every: int = 10) -> dict:
+            trace_every: int = 10, host_policy=None) -> dict:
+        """Fly `episodes` episodes of the policy with parameters `params` (or of `host_policy`, a
+        function of a batch of grid states returning int actions); see the module docstring."""
         n = int(episodes)
         world = self.world
         env_params = MiniGridParams(max_steps=jnp.int32(self.base.max_steps), drop_prob=jnp.float32(drop_prob))
@@ -141,8 +159,8 @@ class Deployment:
                 cell = world.cell_of(est[:, :3])
                 d = dir_of_yaw(quat_yaw(est[:, 3:7]))
                 key, k = jax.random.split(key)
-                out = self._decide(params, env_params, k, ws, prev_r, jnp.asarray(first), jnp.asarray(cell),
-                                   jnp.asarray(d), jnp.asarray(decide), masked)
+                out = self.decide(params, env_params, k, ws, prev_r, jnp.asarray(first), jnp.asarray(cell),
+                                  jnp.asarray(d), jnp.asarray(decide), masked, host_policy)
                 ws, prev_r = out["ws"], out["prev_r"]
                 o = jax.device_get({k_: v for k_, v in out.items() if k_ not in ("ws", "prev_r")})
                 first &= ~decide

@@ -91,7 +91,8 @@ def test_checkpoint_of_another_config(tmp_path, capsys, mrbt_run_folder):
 @pytest.mark.slow
 def test_transfer_cli_end_to_end(mrbt_run_folder, tmp_path):
     out = tmp_path / "out"
-    res = transfer.main([f"run={mrbt_run_folder}", "episodes=2", "time_limit=20", f"out={out}", "winds=6"])
+    res = transfer.main([f"run={mrbt_run_folder}", "episodes=2", "time_limit=120", f"out={out}", "winds=6",
+                         "expert=true"])
     assert set(res["settings"]) == {"deterministic", "stochastic", "stochastic wind=6"}
     for f in ("transfer.json", "transfer.md", "transfer.gif"):
         assert (out / f).is_file()
@@ -99,3 +100,19 @@ def test_transfer_cli_end_to_end(mrbt_run_folder, tmp_path):
     assert row["episodes"] == 2 and row["masked"] is True
     assert "| mrbt |" in (out / "transfer.md").read_text()
     assert res["settings"]["stochastic"]["disturbance"]["wind_std"] == STOCHASTIC.wind_std
+    assert res["settings"]["deterministic"]["per_ablation"]["expert"]["success"] == 1.0
+
+
+@pytest.mark.slow
+def test_expert_flies_the_mission():
+    """The scripted grid planner, flown through the deployment loop, completes every mission:
+    deterministic, and stochastic (wind 3 m/s, sensor noise, key drop)."""
+    from envs.quadrotor.expert import expert_policy
+    from mrbt_jax.spec import load_spec
+
+    dep = Deployment(None, load_spec("experiments/specs/dronesupplier.yaml"), time_limit=600.0)
+    det = dep.run(None, jax.random.key(1), 8, host_policy=expert_policy)
+    sto = dep.run(None, jax.random.key(1), 8, host_policy=expert_policy, disturbance=STOCHASTIC, drop_prob=0.05)
+    assert (det["outcome"] == SUCCESS).all(), summarize(det)
+    assert (sto["outcome"] == SUCCESS).all(), summarize(sto)
+    assert 15.0 < det["flight_time"].mean() < 80.0
