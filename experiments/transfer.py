@@ -12,8 +12,8 @@ success over disturbance). masks=paper gives the MRBT's action masks to the RBT 
 and none to Task and Procedure (the paper's deployment); masks=mrbt gives them to every policy,
 masks=none to none. expert=true adds a row flown by the scripted grid planner of
 envs/quadrotor/expert.py (not a policy of the run): the ceiling that the flight itself leaves,
-since that planner always succeeds on the grid. Episode keys depend on the seed and the setting, not the ablation, so all
-ablations of a seed fly the same missions and door layouts.
+since that planner always succeeds on the grid. Episode keys depend on the seed and the
+setting, not the ablation, so all ablations of a seed fly the same missions and door layouts.
 
 Writes <out>/transfer.json, <out>/transfer.md (success, collisions, limits, mean flight time per
 seed and mean over seeds, beside the paper's AirSim numbers) and <out>/transfer.gif (one
@@ -75,7 +75,8 @@ def parse_args(argv) -> dict:
     if unknown or "run" not in args:
         raise BadInput(USAGE + (f"; unknown keys: {', '.join(sorted(unknown))}" if unknown else "; run= is required"))
     a = {"episodes": 100, "settings": list(SETTINGS), "masks": "paper", "greedy": False, "seed": 0,
-         "time_limit": 600.0, "wind": 3.0, "winds": [], "gif": True, "gif_run": None, "layout": None, "out": None, "expert": False,
+         "time_limit": 600.0, "wind": 3.0, "winds": [], "gif": True, "gif_run": None, "layout": None, "out": None,
+         "expert": False,
          **args}
     a["settings"] = _list(a["settings"])
     if not a["settings"] or any(s not in SETTINGS for s in a["settings"]):

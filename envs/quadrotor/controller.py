@@ -5,8 +5,9 @@
     jax.vmap(control, in_axes=(None, 0, 0, 0))         # a batch of drones
 
 1. Position (outer loop, world frame): a PID on the position error with the horizontal error
-   saturated at `max_xy_err` and integrated only within `integ_zone` of the reference (so a long move flies at about kp / kd * max_xy_err m/s) and the
-   commanded horizontal acceleration limited to the tilt limit; the thrust vector is
+   saturated at `max_xy_err` (so a long move flies at about kp / kd * max_xy_err m/s), the
+   integral taken only within `integ_zone` of the reference, and the commanded horizontal
+   acceleration limited to the tilt limit; the thrust vector is
    F = m (a + g e_z).
 2. Attitude (inner loop, on SO(3)): the geometric controller of Lee, Leok and McClamroch (2010):
    desired body z along F, desired heading from the yaw reference; the yaw reference handed to it
@@ -21,9 +22,9 @@ All constants of the vehicle come from envs/quadrotor/model.quad_constants() (re
 
 from __future__ import annotations
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from envs.quadrotor.model import GRAVITY, quad_constants

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.core import MiniGridParams
-from envs.quadrotor.flight import DETERMINISTIC, DroneBatch, Disturbance, quat_yaw
+from envs.quadrotor.flight import DETERMINISTIC, Disturbance, DroneBatch, quat_yaw
 from envs.quadrotor.world import World, check_against_grid, dir_of_yaw, world_from_layout, yaw_of_dir
 from mrbt_jax.wrappers import MRBTState, MRBTWrapper
 

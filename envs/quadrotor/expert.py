@@ -14,8 +14,27 @@ from collections import deque
 
 import numpy as np
 
-from envs.minigrid.constants import (BOX, COLOR, CONTENT_COLOR, CONTENT_TYPE, DIR_TO_VEC, DONE, DOOR, EMPTY,
-                                     FLOOR, FORWARD, GOAL, KEY, LEFT, OPEN, PICKUP, RIGHT, STATE, TOGGLE, TYPE)
+from envs.minigrid.constants import (
+    BOX,
+    COLOR,
+    CONTENT_COLOR,
+    CONTENT_TYPE,
+    DIR_TO_VEC,
+    DONE,
+    DOOR,
+    EMPTY,
+    FLOOR,
+    FORWARD,
+    GOAL,
+    KEY,
+    LEFT,
+    OPEN,
+    PICKUP,
+    RIGHT,
+    STATE,
+    TOGGLE,
+    TYPE,
+)
 
 
 def _passable(c) -> bool:

@@ -93,7 +93,8 @@ class DroneBatch:
         self.gains = Gains() if gains is None else gains
         self.dt = self.gains.dt
         if not math.isclose(self.dt, SUBSTEPS * self.model.opt.timestep):
-            raise ValueError(f"control period {self.dt} s must be {SUBSTEPS} physics steps of {self.model.opt.timestep} s")
+            raise ValueError(f"control period {self.dt} s must be {SUBSTEPS} physics steps of "
+                             f"{self.model.opt.timestep} s")
         self.disturbance = disturbance
         self.rng = np.random.default_rng(seed)
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS

@@ -42,11 +42,11 @@ def topdown(world: World, grid, track, pose, px: int = 12) -> np.ndarray:
             img[v, u] = (40, 90, 220)
     if pose is not None:
         cu, cv = to_px(pose)
-        r = max(DRONE_RADIUS * s, 2.0)
+        r = max(DRONE_RADIUS * s, 3.0)
         vv, uu = np.mgrid[0:n * px, 0:n * px]
         img[(uu - cu) ** 2 + (vv - cv) ** 2 <= r * r] = (220, 40, 40)
         yaw = pose[3]
-        for k in np.linspace(0, 2.2 * r, 12):
+        for k in np.linspace(0, 3.0 * r, 16):
             u, v = int(cu + k * np.cos(yaw)), int(cv - k * np.sin(yaw))
             if 0 <= u < n * px and 0 <= v < n * px:
                 img[v, u] = (0, 0, 0)

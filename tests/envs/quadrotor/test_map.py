@@ -7,8 +7,16 @@ import pytest
 from envs.minigrid.constants import BOX, DOOR, TYPE
 from envs.minigrid.dronesupplier import DroneSupplier
 from envs.minigrid.dronesupplier_layout import load_layout
-from envs.quadrotor.world import (CELL_SIZE, DRONE_RADIUS, MapMismatch, check_against_grid, dir_of_yaw,
-                                  grid_walls, world_from_layout, yaw_of_dir)
+from envs.quadrotor.world import (
+    CELL_SIZE,
+    DRONE_RADIUS,
+    MapMismatch,
+    check_against_grid,
+    dir_of_yaw,
+    grid_walls,
+    world_from_layout,
+    yaw_of_dir,
+)
 
 
 def test_walls_equal_the_grid():
