@@ -88,9 +88,45 @@ class World:
         h = self.cell_size / 2
         return np.array([[c[0] - h, c[1] - h, 0.0], [c[0] + h, c[1] + h, OBSTACLE_TOP]])
 
+    def wall_mask(self) -> np.ndarray:
+        """bool[size + 2, size + 2]: wall cells indexed [y + 1, x + 1] (a false border around the grid; cached)."""
+        cached = self.__dict__.get("_wall_mask")
+        if cached is None:
+            cached = np.zeros((self.size + 2, self.size + 2), bool)
+            for x, y in self.walls:
+                cached[y + 1, x + 1] = True
+            cached.setflags(write=False)
+            object.__setattr__(self, "_wall_mask", cached)
+        return cached
+
     def collides(self, pos) -> np.ndarray:
         """bool[...]: the drone's bounding sphere at world positions float[..., 3] touches an
-        obstacle volume, or the drone is below MIN_ALTITUDE."""
+        obstacle volume, or the drone is below MIN_ALTITUDE. Since DRONE_RADIUS < CELL_SIZE / 2,
+        only the walls of the drone's cell and its 8 neighbours can be touched; outside the grid
+        counts as a collision."""
+        pos = np.asarray(pos, np.float64)
+        flat = pos.reshape(-1, 3)
+        c = self.cell_size
+        gx = np.floor(flat[:, 0] / c).astype(np.int64)
+        gy = np.floor(-flat[:, 1] / c).astype(np.int64)
+        outside = (gx < 0) | (gy < 0) | (gx >= self.size) | (gy >= self.size)
+        gx, gy = np.clip(gx, 0, self.size - 1), np.clip(gy, 0, self.size - 1)
+        mask = self.wall_mask()
+        hit = outside | (flat[:, 2] < MIN_ALTITUDE)
+        in_z = flat[:, 2] < OBSTACLE_TOP + DRONE_RADIUS
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                x, y = gx + dx, gy + dy
+                wall = mask[y + 1, x + 1]
+                # nearest point of cell (x, y)'s footprint: X in [x c, (x + 1) c], Y in [-(y + 1) c, -y c]
+                nx = np.clip(flat[:, 0], x * c, (x + 1) * c)
+                ny = np.clip(flat[:, 1], -(y + 1) * c, -y * c)
+                d2 = (flat[:, 0] - nx) ** 2 + (flat[:, 1] - ny) ** 2
+                hit |= wall & in_z & (d2 < DRONE_RADIUS ** 2)
+        return hit.reshape(pos.shape[:-1])
+
+    def collides_exact(self, pos) -> np.ndarray:
+        """`collides` against every obstacle volume's box (slow; tests hold the two together)."""
         pos = np.asarray(pos, np.float64)
         aabbs = self.obstacle_aabbs()
         lo, hi = aabbs[:, 0], aabbs[:, 1]  # [n, 3]

@@ -31,6 +31,15 @@ def test_one_deployed_episode(mrbt_run_folder):
     assert math.isclose(out["flight_time"][0], 30.0, abs_tol=0.02) or out["outcome"][0] == SUCCESS
     tr = out["trace"]
     assert len(tr.grid_states) == out["grid_steps"][0]
+    # the map's obstacle volumes are the walls of the grid states the policy acted on
+    from envs.quadrotor.world import grid_walls
+
+    assert grid_walls(tr.grid_states[0].grid) == grid_walls(tr.grid_states[-1].grid) == world.walls
+    from envs.minigrid.constants import DOOR, TYPE
+
+    g = np.asarray(tr.grid_states[0].grid)
+    doors = [(int(x), int(y)) for y, x in zip(*np.nonzero(g[..., TYPE] == DOOR))]
+    assert len(doors) == 6 and not set(doors) & set(world.walls)  # doors are regions, not volumes
     # the drone stays at flight altitude and inside the map
     poses = np.array(tr.poses)
     assert np.all(np.abs(poses[:, 2] - world.altitude) < 0.2)
