@@ -135,7 +135,11 @@ def restore_study(run_dir: Path, saved: dict):
     from experiments import checkpoint
     from experiments.study import build_study, load_run_spec
 
-    study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))
+    try:
+        study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))
+    except Exception as e:  # ConfigError, SpecError, a bad field of an edited config.yaml
+        raise BadInput(f"run={run_dir}: its config.yaml does not build a study: "
+                       f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
     found = checkpoint.latest(run_dir)
     try:
         rs, _ = checkpoint.restore(found[1], study.abstract_state())
