@@ -16,7 +16,8 @@ since that planner always succeeds on the grid. Episode keys depend on the seed 
 setting, not the ablation, so all ablations of a seed fly the same missions and door layouts.
 
 Writes <out>/transfer.json, <out>/transfer.md (success, collisions, limits, mean flight time per
-seed and mean over seeds, beside the paper's AirSim numbers) and <out>/transfer.gif (one
+seed and mean over seeds, beside the paper's AirSim numbers), <out>/transfer_wind.png (success
+over wind strength, when `winds=` is given) and <out>/transfer.gif (one
 deterministic flight with the grid view beside it; gif=false skips it). `out` defaults to
 <run>/transfer. Bad input (not a DroneSupplier run folder, no checkpoint, a map that disagrees
 with the grid's walls, a checkpoint that does not fit the run's config) is a one-line error
@@ -176,6 +177,37 @@ def _fmt(v, std=None, digits=2):
     return s + (f" ± {std:.{digits}f}" if std else "")
 
 
+def wind_curve(result: dict) -> dict:
+    """{ablation: [(wind std, success mean over seeds), ...]} over the stochastic settings, by wind."""
+    curve: dict = {}
+    for name, st in result["settings"].items():
+        if not name.startswith("stochastic"):
+            continue
+        w = st["disturbance"]["wind_std"]
+        for a, g in st["per_ablation"].items():
+            curve.setdefault(a, {})[w] = g["success"]
+    return {a: sorted(pts.items()) for a, pts in curve.items()}
+
+
+def plot_wind_curve(curve: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for a, pts in curve.items():
+        ax.plot([w for w, _ in pts], [v for _, v in pts], marker="o", label=a)
+    ax.set_xlabel("wind gust std (m/s); sensor noise and key drop as in 'stochastic'")
+    ax.set_ylabel("success")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def markdown(result: dict) -> str:
     lines = [f"# Transfer study: {result['run']}", "",
              f"{result['episodes']} episodes per run and setting; masks={result['masks']}; greedy={result['greedy']}; "
@@ -203,6 +235,15 @@ def markdown(result: dict) -> str:
             lines.append(f"| {r['ablation']} | {r['seed']} | {r['masked']} | {r['success']:.2f} | "
                          f"{r['collisions']:.2f} | {_fmt(r['mean_flight_time_success_s'], None, 1)} | "
                          f"{r['mean_flight_time_s']:.1f} | {r['mean_grid_steps']:.1f} | {r['wall_s']:.1f} |")
+        lines.append("")
+    if "wind_curve" in result:
+        winds = sorted({w for pts in result["wind_curve"].values() for w, _ in pts})
+        lines += ["## Success over wind strength", "", "`transfer_wind.png`", "",
+                  "| ablation | " + " | ".join(f"wind {w:g} m/s" for w in winds) + " |",
+                  "|---|" + "---|" * len(winds)]
+        for a, pts in result["wind_curve"].items():
+            d = dict(pts)
+            lines.append(f"| {a} | " + " | ".join(_fmt(d.get(w)) for w in winds) + " |")
         lines.append("")
     if "gif" in result:
         g = result["gif"]
@@ -283,6 +324,10 @@ def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels)
         ablations = tuple(study.ablations) + (("expert",) if args["expert"] else ())
         result["settings"][name] = {"disturbance": dataclasses.asdict(dist), "drop_prob": drop, "per_run": per_run,
                                     "per_ablation": aggregate(per_run, ablations)}
+    curve = wind_curve(result)
+    if len({w for pts in curve.values() for w, _ in pts}) > 1:
+        result["wind_curve"] = curve
+        plot_wind_curve(curve, out_dir / "transfer_wind.png")
     if trace is not None:
         from envs.minigrid.render import write_gif
         from envs.quadrotor.render import flight_frames

@@ -103,13 +103,14 @@ def test_transfer_cli_end_to_end(mrbt_run_folder, tmp_path):
     res = transfer.main([f"run={mrbt_run_folder}", "episodes=2", "time_limit=120", f"out={out}", "winds=6",
                          "expert=true"])
     assert set(res["settings"]) == {"deterministic", "stochastic", "stochastic wind=6"}
-    for f in ("transfer.json", "transfer.md", "transfer.gif"):
+    for f in ("transfer.json", "transfer.md", "transfer.gif", "transfer_wind.png"):
         assert (out / f).is_file()
     row = res["settings"]["stochastic"]["per_run"][0]
     assert row["episodes"] == 2 and row["masked"] is True
     assert "| mrbt |" in (out / "transfer.md").read_text()
     assert res["settings"]["stochastic"]["disturbance"]["wind_std"] == STOCHASTIC.wind_std
     assert res["settings"]["deterministic"]["per_ablation"]["expert"]["success"] == 1.0
+    assert [w for w, _ in res["wind_curve"]["mrbt"]] == [STOCHASTIC.wind_std, 6.0]
 
 
 @pytest.mark.slow
