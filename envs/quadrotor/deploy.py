@@ -116,7 +116,7 @@ class Deployment:
         if host_policy is None:
             action = self._jpolicy(params, obs, k_act)
         else:  # a host-side policy of the (derived) grid states, e.g. envs.quadrotor.expert
-            action = jnp.asarray(host_policy(cur.env_state), jnp.int32)
+            action = jnp.asarray(host_policy(cur.env_state, need), jnp.int32)
         out = self._jstep(env_params, k_env, cur, ws, prev_r, action, need)
         return {**out, "action": action, "mask": obs["action_mask"]}
 
@@ -125,7 +125,7 @@ class Deployment:
             masked: bool = True, seed: int = 0, gains=None, trace_episode: int | None = None,
             trace_every: int = 10, host_policy=None) -> dict:
         """Fly `episodes` episodes of the policy with parameters `params` (or of `host_policy`, a
-        function of a batch of grid states returning int actions); see the module docstring."""
+        function (grid states, need) -> int actions of a batch); see the module docstring."""
         n = int(episodes)
         world = self.world
         env_params = MiniGridParams(max_steps=jnp.int32(self.base.max_steps), drop_prob=jnp.float32(drop_prob))

@@ -89,10 +89,13 @@ def expert_action(state) -> int:
     return act if first == -1 else first
 
 
-def expert_policy(env_states) -> np.ndarray:
-    """Actions int32[n] for a batch of MiniGridStates (leading axis n)."""
+def expert_policy(env_states, need=None) -> np.ndarray:
+    """Actions int32[n] for a batch of MiniGridStates (leading axis n); where `need` (bool[n]) is
+    false the action is DONE without planning."""
     import jax
 
     s = jax.device_get(env_states)
     n = s.agent_pos.shape[0]
-    return np.array([expert_action(jax.tree_util.tree_map(lambda x: x[i], s)) for i in range(n)], np.int32)
+    need = np.ones(n, bool) if need is None else np.asarray(need, bool)
+    return np.array([expert_action(jax.tree_util.tree_map(lambda x: x[i], s)) if need[i] else DONE
+                     for i in range(n)], np.int32)
