@@ -223,7 +223,7 @@ def markdown(result: dict) -> str:
                   "|---|---|---|---|---|---|---|---|"]
         for a, g in s["per_ablation"].items():
             paper = PAPER.get(a)
-            col = {"deterministic": 0, "stochastic": 1}.get(name.split(" ")[0])
+            col = {"deterministic": 0, "stochastic": 1}.get(name)  # the paper has no wind curve
             p = f"{paper[col]:.2f}" if paper and col is not None else "-"
             lines.append(f"| {a} | {_fmt(g['success'], g['success_std'])} | {_fmt(g['collisions'])} | "
                          f"{_fmt(g['time_limit'])} | {_fmt(g['step_limit'])} | "
