@@ -51,7 +51,7 @@ SCHEMA: dict[str, tuple] = {
     "verify.horizon": (25, (int,)),
     "verify.n_distinct": (10, (int,)),
     "verify.timeout_s": (60.0, _NUM),
-    "verify.inconclusive": ("accept", (str,)),
+    "verify.inconclusive": ("reject", (str,)),
     "verify.distinct": ("initial", (str,)),
     "verify.induction": (True, (bool,)),
     "verify.symmetry": ("auto", (str,)),

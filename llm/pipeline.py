@@ -27,6 +27,7 @@ from llm.verifier import COMPLETION_SPECS, PROXIMITY_SPECS, Check, Verification,
 from mrbt_jax.schema import TaskSpace
 from mrbt_jax.spec import FORMAT, MAX_SUBTASKS
 
+NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"
 FIELD_OF_SPEC = {**{s: "completion" for s in COMPLETION_SPECS}, **{s: "proximity" for s in PROXIMITY_SPECS}}
 
 
@@ -151,6 +152,7 @@ class Pipeline:
         self.requests = 0
         self.corrections = 0
         self.final: Verification | None = None
+        self.inconclusive_accepted = False
 
     # -- entry point ------------------------------------------------------------------------------
     def run(self) -> PipelineResult:
@@ -166,6 +168,9 @@ class Pipeline:
                 reason = "each formula verified on its own; the full-spec check was turned off"
             if not reason:
                 reason = "every check passed"
+            if self.inconclusive_accepted:
+                status, reason = "unverified", NOT_VERIFIED_ACCEPTED + " (" + reason.replace(
+                    "every check passed", "no check failed") + ")"
         except PipelineStopped as e:
             status, reason, still = "failed", e.reason, e.still_failing
         except (LLMError, VerifierCrashed) as e:
@@ -314,6 +319,8 @@ class Pipeline:
         verdicts = ", ".join(f"{o.spec}{'' if o.subtask is None else f'[{o.subtask + 1}]'}={o.verdict}"
                              for o in result.outcomes)
         self.progress(stage, f"{'passed' if result.passed else 'FAILED'} in {time.monotonic() - t0:.1f}s: {verdicts}")
+        if result.passed and any(o.verdict == "inconclusive" for o in result.outcomes):
+            self.inconclusive_accepted = True  # passed only because inconclusive=accept
         return result
 
     def _log_verify(self, stage, i, field, round_, formula, result: Verification) -> None:

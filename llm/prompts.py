@@ -88,8 +88,16 @@ class PromptSet:
                            numbering=numbering)
 
     def inconclusive(self, detail: str) -> str:
-        """Stands in for a debug prompt when a check timed out under inconclusive=reject."""
-        return self.render("inconclusive", detail=detail or "timeout").strip()
+        """Stands in for a debug prompt when a check was inconclusive under inconclusive=reject;
+        `detail` names the reason (a timeout after how long, or the solver's own reason)."""
+        detail = detail or "solver timeout"
+        if "gave up" in detail:
+            advice = (" The solver gave up on this formula long before its time limit: that happens with "
+                      "arithmetic it cannot decide, e.g. float literals or products mixed with integer "
+                      "predicates. Use integer constants and comparisons instead.")
+        else:
+            advice = " A simpler formula may be decided faster."
+        return self.render("inconclusive", detail=detail, advice=advice).strip()
 
     def repeat(self, debug_text: str) -> str:
         """A debug request for a formula the model had already proposed and seen rejected."""

@@ -100,7 +100,7 @@ class Z3Verifier:
     subtask_base = 0  # verify/counterexample.py writes "subtask 0", "psi_0"
 
     def __init__(self, horizon: int = 25, n_distinct: int = 10, timeout_s: float = 60.0,
-                 inconclusive: str = "accept", progress: Callable[[str], None] | None = None, **extra):
+                 inconclusive: str = "reject", progress: Callable[[str], None] | None = None, **extra):
         """`extra`: further VerifyConfig fields (distinct, induction, symmetry, seed)."""
         from verify import VerifyConfig
 

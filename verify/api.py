@@ -24,7 +24,8 @@ from verify import fetch_model as fm
 from verify import minigrid_model as mm
 from verify.specs import SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
 
-INCONCLUSIVE_POLICIES = ("accept", "reject")
+INCONCLUSIVE_POLICIES = ("reject", "accept")
+NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,7 +33,8 @@ class VerifyConfig:
     horizon: int = 25
     n_distinct: int = 10
     timeout_s: float = 60.0  # per specification check
-    inconclusive: str = "accept"  # accept (with a warning, the paper's policy) | reject
+    inconclusive: str = "reject"  # reject: inconclusive = not passed | accept (the paper's policy: passes, but
+    #                              the report says "not verified (inconclusive accepted)")
     distinct: str = "initial"  # what N distinct solutions differ in: initial | trajectory
     induction: bool = True  # try one-step induction before bounded search for universal specs
     symmetry: str = "auto"  # auto: fix LockedRoom's colouring when no formula names a colour | off
@@ -70,12 +72,31 @@ class Report:
         return all(r.verdict in ok for r in self.results)
 
     @property
+    def verified(self) -> bool:
+        """Every check passed (no inconclusive verdict, whatever the policy)."""
+        return all(r.verdict == "pass" for r in self.results)
+
+    @property
+    def inconclusive(self) -> list[CheckResult]:
+        return [r for r in self.results if r.verdict == "inconclusive"]
+
+    @property
+    def status(self) -> str:
+        """verified | failed (a check failed) | inconclusive (rejected) | not verified (inconclusive accepted)."""
+        if any(r.verdict == "fail" for r in self.results):
+            return "failed"
+        if self.verified:
+            return "verified"
+        return NOT_VERIFIED_ACCEPTED if self.config.inconclusive == "accept" else "inconclusive"
+
+    @property
     def failures(self) -> list[CheckResult]:
         return [r for r in self.results if r.verdict == "fail"]
 
     def to_dict(self) -> dict:
         return {"format": "mrbt-verification/1", "task_space": self.task_space,
                 "config": dataclasses.asdict(self.config), "passed": self.passed,
+                "verified": self.verified, "status": self.status,
                 "total_seconds": self.total_seconds, "created": self.created, "subtasks": self.subtasks,
                 "model": self.model, "warnings": self.warnings, "results": [r.to_dict() for r in self.results]}
 
@@ -103,7 +124,8 @@ class Report:
             out.append("  ".join(c.ljust(w) for c, w in zip(row[:4], widths)) + "  " + row[4])
             if k == 0:
                 out.append("-" * (sum(widths) + 8 + 6))
-        verdict = "PASSED" if self.passed else "FAILED"
+        verdict = {"verified": "PASSED (verified)", "failed": "FAILED", "inconclusive": "FAILED (inconclusive)",
+                   NOT_VERIFIED_ACCEPTED: "PASSED, " + NOT_VERIFIED_ACCEPTED}[self.status]
         out.append(f"{verdict} ({self.task_space}, H={self.config.horizon}, N={self.config.n_distinct}, "
                    f"timeout {self.config.timeout_s:g} s, inconclusive={self.config.inconclusive}) "
                    f"in {self.total_seconds:.1f} s")
@@ -216,8 +238,9 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     for r in results:
         if r.verdict == "inconclusive":
             sub = "" if r.subtask is None else f" subtask {r.subtask}"
-            policy = "accepted (paper's policy)" if config.inconclusive == "accept" else "rejected"
-            warnings.append(f"{r.spec}{sub}: inconclusive after {config.timeout_s:g} s, {policy}")
+            policy = ("accepted: the spec is NOT verified" if config.inconclusive == "accept"
+                      else "rejected (inconclusive=reject)")
+            warnings.append(f"{r.spec}{sub}: inconclusive ({r.reason or r.detail}), {policy}")
     return Report(task_space=space.name, config=config, results=results,
                   subtasks=[{"name": s.name, "completion": s.completion.source,
                              "proximity": s.proximity.source if s.proximity is not None else None} for s in subs],

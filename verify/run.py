@@ -8,7 +8,9 @@
                          out=results/verify/<name>.json]
 
 Prints one line per check as it finishes (progress), then the table (spec, subtask, verdict,
-seconds). Exit status 0 when the report passes under the inconclusive policy, 1 otherwise.
+seconds). Exit status: 0 verified (or inconclusive=accept and no check failed: the report then says
+"not verified (inconclusive accepted)"), 1 a check failed, 2 usage or input error, 3 inconclusive
+(under the default inconclusive=reject).
 """
 
 from __future__ import annotations
@@ -94,6 +96,21 @@ def parse_only(text: str | None):
     return out
 
 
+EXIT_VERIFIED, EXIT_FAILED, EXIT_USAGE, EXIT_INCONCLUSIVE = 0, 1, 2, 3
+
+
+def exit_code(argv: list[str] | None = None) -> int:
+    """main() as a process exit status: usage and input errors (raised by main as
+    SystemExit(message)) print their message and give EXIT_USAGE."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        if isinstance(e.code, str):
+            print(e.code, file=sys.stderr)
+            return EXIT_USAGE
+        raise
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help") for a in argv):
@@ -124,7 +141,14 @@ def main(argv: list[str] | None = None) -> int:
         sub = "" if r.subtask is None else f"[{r.subtask}]"
         print(f"  [{k}/{n}] {r.spec}{sub}: {r.verdict} ({r.seconds:.2f} s)", flush=True)
 
-    report = verify_spec(spec, config, checks=parse_only(args.get("only")), progress=progress)
+    try:
+        checks = parse_only(args.get("only"))
+    except ValueError as e:
+        raise SystemExit(f"only: {e}") from None
+    try:
+        report = verify_spec(spec, config, checks=checks, progress=progress)
+    except ValueError as e:  # an unknown specification or subtask in only=
+        raise SystemExit(f"error: {e}") from None
     print()
     print(report.table())
     for w in report.warnings:
@@ -137,8 +161,12 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(report.to_json())
     print(f"\nreport written to {out}")
-    return 0 if report.passed else 1
+    if report.status == "failed":
+        return EXIT_FAILED
+    if report.status == "inconclusive":
+        return EXIT_INCONCLUSIVE
+    return EXIT_VERIFIED
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_code())

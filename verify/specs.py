@@ -57,6 +57,7 @@ class CheckResult:
     debug_prompt: str | None = None
     detail: str = ""
     solutions: int | None = None  # distinct solutions found (existential specs)
+    reason: str = ""  # why an inconclusive verdict is inconclusive (timeout after how long, or Z3's reason)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -64,6 +65,21 @@ class CheckResult:
     @classmethod
     def from_dict(cls, d: dict) -> "CheckResult":
         return cls(**d)
+
+
+_TIMEOUT_REASONS = ("timeout", "canceled", "cancelled", "interrupted", "max. resource limit exceeded")
+
+
+def inconclusive_reason(z3_reason: str | None, seconds: float, timeout_s: float) -> str:
+    """One line saying why a check is inconclusive: the solver ran out of time (after how long), or
+    it gave up for its own reason (e.g. on a mixed integer/real problem) long before the limit."""
+    r = (z3_reason or "").strip().splitlines()[0].strip() if (z3_reason or "").strip() else ""
+    r = r.lstrip("(").strip()
+    if len(r) > 120:
+        r = r[:117] + "..."
+    if not r or r.lower() in _TIMEOUT_REASONS or seconds >= 0.95 * timeout_s:
+        return f"solver timeout after {seconds:.1f} s (limit {timeout_s:g} s)"
+    return f"Z3 gave up after {seconds:.2f} s (limit {timeout_s:g} s): {r}"
 
 
 class Checker:
@@ -109,11 +125,24 @@ class Checker:
         return out
 
     # -- solver plumbing -----------------------------------------------------------------------
-    def _check(self, deadline: float, solver=None):
+    def _check(self, deadline: float, solver=None, *assumptions):
         solver = self.solver if solver is None else solver
         left_ms = int(max(1.0, (deadline - time.monotonic()) * 1000))
         solver.set("timeout", left_ms)
-        return solver.check()
+        r = solver.check(*assumptions)
+        if r == z3.unknown:
+            self._note_unknown(solver)
+        return r
+
+    def _note_unknown(self, solver) -> None:
+        """Keep Z3's own reason for the last `unknown` (e.g. "timeout", "canceled", or giving up on
+        a theory: "smt tactic failed to show goal to be sat/unsat", "incomplete quantifiers")."""
+        try:
+            self._unknown_reason = str(solver.reason_unknown()) or "unknown"
+        except z3.Z3Exception:
+            self._unknown_reason = "unknown"
+
+    _unknown_reason: str | None = None
 
     def _blocking(self, model: z3.ModelRef):
         vs = self.m.decision_vars()
@@ -185,8 +214,7 @@ class Checker:
             while found < n:
                 r = None
                 for lit in list(hints):
-                    solver.set("timeout", int(max(1.0, (deadline - time.monotonic()) * 1000)))
-                    r = solver.check(lit)
+                    r = self._check(deadline, solver, lit)
                     if r == z3.sat:
                         break
                     if r == z3.unsat:
@@ -233,10 +261,14 @@ class Checker:
             if spec.startswith("proximity") and self.phi[subtask] is None:
                 raise ValueError(f"subtask {subtask} has no proximity formula: {spec} cannot be checked")
         t0 = time.monotonic()
+        self._unknown_reason = None
+        if self.step is not None:
+            self.step._unknown_reason = None
         res = getattr(self, "_" + spec)(subtask, timeout_s)
         res.seconds = round(time.monotonic() - t0, 3)
         if res.verdict == "inconclusive":
-            res.detail = (res.detail + " " if res.detail else "") + f"solver timeout after {timeout_s:g} s"
+            res.reason = inconclusive_reason(self._unknown_reason, res.seconds, timeout_s)
+            res.detail = (res.detail + "; " if res.detail else "") + res.reason
         return res
 
     def _formulas_text(self, i: int, with_phi: bool = True) -> dict:

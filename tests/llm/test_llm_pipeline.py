@@ -176,3 +176,29 @@ def test_settings_are_validated():
         LoopSettings(completion_checks=("proximity_correctness",))
     with pytest.raises(ValueError, match="max_subtasks"):
         LoopSettings(max_subtasks=100)
+
+
+def test_accepted_inconclusive_is_written_as_not_verified(tmp_path):
+    class AcceptsInconclusive(PassingVerifier):
+        def check(self, spec, checks):
+            self.calls.append((spec, checks))
+            if checks is None:  # the full-spec check: one inconclusive verdict, accepted by the policy
+                return Verification(True, (CheckOutcome("maximal_reward", None, "inconclusive", 60.0,
+                                                        detail="solver timeout after 60.0 s (limit 60 s)"),),
+                                    reject_inconclusive=False)
+            return super().check(spec, checks)
+
+    result, _, _ = run(good_script(), AcceptsInconclusive())
+    assert result.status == "unverified" and result.ok
+    assert "not verified (inconclusive accepted)" in result.reason
+    paths = write_outputs(result, tmp_path, transcript=None, live_llm=True)
+    spec = load_spec(paths["spec"])
+    assert "not verified (inconclusive accepted)" in spec.provenance.notes
+    assert "every check passed" not in spec.provenance.notes
+
+
+def test_inconclusive_debug_prompt_names_z3s_reason():
+    text = PROMPTS.inconclusive("Z3 gave up after 0.11 s (limit 60 s): sat.giveup interpreted functions")
+    assert "Z3 gave up after 0.11 s" in text and "sat.giveup" in text and "float" in text
+    assert "in time" not in text
+    assert "A simpler formula" in PROMPTS.inconclusive("solver timeout after 60.0 s (limit 60 s)")

@@ -25,12 +25,52 @@ def test_shipped_doorkey_spec_passes_with_report_roundtrip():
 def test_checks_subset_and_inconclusive_policy():
     spec = load_spec("experiments/specs/lockedroom.yaml")
     checks = [("completion_nontriviality", 0), ("maximal_reward", None)]
-    rep = verify_spec(spec, VerifyConfig(timeout_s=0.001), checks=checks)
-    assert [(r.spec, r.subtask) for r in rep.results] == checks
-    assert all(r.verdict == "inconclusive" for r in rep.results)
-    assert rep.passed and rep.warnings  # accepted with a warning (the paper's policy)
-    rej = verify_spec(spec, VerifyConfig(timeout_s=0.001, inconclusive="reject"), checks=checks)
-    assert not rej.passed
+    rej = verify_spec(spec, VerifyConfig(timeout_s=0.001), checks=checks)  # the default policy rejects
+    assert [(r.spec, r.subtask) for r in rej.results] == checks
+    assert all(r.verdict == "inconclusive" for r in rej.results)
+    assert not rej.passed and not rej.verified and rej.status == "inconclusive"
+    assert all("solver timeout after" in r.reason and "limit 0.001 s" in r.reason for r in rej.results)
+    acc = verify_spec(spec, VerifyConfig(timeout_s=0.001, inconclusive="accept"), checks=checks)
+    assert acc.passed and not acc.verified and acc.warnings  # accepted, with a warning
+    assert acc.status == "not verified (inconclusive accepted)"
+    assert "not verified (inconclusive accepted)" in acc.table()
+    assert json.loads(acc.to_json())["status"] == "not verified (inconclusive accepted)"
+    assert all("NOT verified" in w for w in acc.warnings if "inconclusive" in w)
+
+
+def test_an_early_unknown_names_z3s_reason_not_a_timeout():
+    """Z3 gives up on a mixed integer/real problem in well under a second: the verdict says so
+    (the parser now rejects float literals in integer formulas, so the IR is built by hand)."""
+    from mrbt_jax.logic import ir
+    from mrbt_jax.schema import get_task_space
+    from verify import minigrid_model as mm
+    from verify.specs import Checker, SubtaskFormulas
+
+    space = get_task_space("doorkey")
+    pos = ir.Index(ir.INT, (1, 0), ir.Pred(ir.Type("int", (2,)), (1, 0), "agent_pos"), ir.Const(ir.INT, (1, 10), 0))
+    prod = ir.Arith(ir.FLOAT, (1, 0), "*", pos, ir.Const(ir.FLOAT, (1, 16), 1.0))
+    psi = ir.Formula("agent_pos[0] * 1.0 > 100.0", ir.Compare(ir.BOOL, (1, 0), ">", prod,
+                                                             ir.Const(ir.FLOAT, (1, 22), 100.0)))
+    ch = Checker(mm.DoorKeyModel(size=5, horizon=6), [SubtaskFormulas("s", psi)], n_distinct=2)
+    r = ch.run("completion_nontriviality", 0, timeout_s=60)
+    if r.verdict == "inconclusive":  # the Z3 release in use gives up (4.x does)
+        assert r.seconds < 30 and r.reason.startswith("Z3 gave up after") and "timeout" not in r.reason
+        assert "limit 60 s" in r.reason and r.reason in r.detail
+    else:  # a solver that decides it must find psi never true
+        assert r.verdict == "pass"
+
+
+def test_cli_exit_codes(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert cli.exit_code(["config=doorkey", "horizn=3"]) == cli.EXIT_USAGE
+    assert "unknown key" in capsys.readouterr().err
+    assert cli.exit_code(["config=doorkey", "only=nonsense"]) == cli.EXIT_USAGE
+    assert cli.exit_code([f"spec={tmp_path}/missing.yaml"]) == cli.EXIT_USAGE
+    args = ["config=doorkey", f"out={out}", "only=completion_nontriviality:0", "timeout_s=0.001"]
+    assert cli.exit_code(args) == cli.EXIT_INCONCLUSIVE
+    assert cli.exit_code(args + ["inconclusive=accept"]) == cli.EXIT_VERIFIED
+    assert "not verified (inconclusive accepted)" in capsys.readouterr().out
+    assert Report.from_json(out.read_text()).status == "not verified (inconclusive accepted)"
 
 
 def test_bad_config_and_checks_are_refused():
