@@ -24,7 +24,7 @@ from typing import Protocol
 
 import z3
 
-from mrbt_jax.logic import ir
+from mrbt_jax.logic import ir, ranges
 from mrbt_jax.schema import SENTINEL, Schema, TaskSpace
 
 
@@ -38,80 +38,21 @@ class Z3BackendError(ValueError):
     """A formula the backend cannot encode exactly (named, never silently approximated)."""
 
 
-# -- value ranges -------------------------------------------------------------------------------
-
-def _pred_range(space: TaskSpace, name: str) -> tuple[float, float]:
-    p = space.schema.predicate(name)
-    if p.kind == "bool":
-        return (0, 1)
-    if p.kind == "enum":
-        lo, hi = 0, len(space.schema.domain(p.domain).values) - 1
-    else:
-        if p.low is None or p.high is None:
-            raise Z3BackendError(f"predicate {name} has no declared range; the Z3 backend needs one")
-        lo, hi = p.low, p.high
-    if p.sentinel:
-        lo = min(lo, SENTINEL)
-    return (lo, hi)
-
+# -- value ranges (the type checker's interval analysis, mrbt_jax/logic/ranges.py) ------------------
 
 def value_range(e: ir.Expr, space: TaskSpace) -> tuple[float, float]:
     """Inclusive bounds of every value node `e` can take (interval arithmetic)."""
-    r = lambda x: value_range(x, space)  # noqa: E731
-    if isinstance(e, ir.Const):
-        v = float(e.value) if isinstance(e.value, float) else int(e.value)
-        return (v, v)
-    if isinstance(e, ir.Pred):
-        return _pred_range(space, e.name)
-    if isinstance(e, ir.TaskVar):
-        return (0, len(space.schema.domain(space.task_vars[e.name]).values) - 1)
-    if isinstance(e, ir.Index):
-        lo, hi = r(e.base)
-        return (min(lo, SENTINEL), hi) if e.type.kind != "bool" else (0, 1)
-    if isinstance(e, ir.Neg):
-        lo, hi = r(e.x)
-        return (-hi, -lo)
-    if isinstance(e, ir.Arith):
-        (a0, a1), (b0, b1) = r(e.a), r(e.b)
-        if e.op == "+":
-            return (a0 + b0, a1 + b1)
-        if e.op == "-":
-            return (a0 - b1, a1 - b0)
-        prods = [a0 * b0, a0 * b1, a1 * b0, a1 * b1]
-        return (min(prods), max(prods))
-    if isinstance(e, ir.Compare) or isinstance(e, (ir.BoolOp, ir.Not)):
-        return (0, 1)
-    if isinstance(e, ir.IfElse):
-        (a0, a1), (b0, b1) = r(e.then), r(e.orelse)
-        return (min(a0, b0), max(a1, b1))
-    if isinstance(e, ir.Call):
-        rs = [r(a) for a in e.args]
-        if e.fn == "abs":
-            lo, hi = rs[0]
-            return (0 if lo <= 0 <= hi else min(abs(lo), abs(hi)), max(abs(lo), abs(hi)))
-        if e.fn == "min":
-            return (min(x[0] for x in rs), min(x[1] for x in rs))
-        if e.fn == "max":
-            return (max(x[0] for x in rs), max(x[1] for x in rs))
-        if e.fn in ("manhattan", "chebyshev"):
-            (a0, a1), (b0, b1) = rs
-            span = max(abs(a1 - b0), abs(b1 - a0))
-            n = e.args[0].type.dims[0]
-            return (0, span * (n if e.fn == "manhattan" else 1))
-        return (0, 1)
-    raise TypeError(f"unknown IR node {type(e).__name__}")
+    try:
+        return ranges.value_range(e, space)
+    except ranges.UnboundedRange as err:
+        raise Z3BackendError(f"predicate {err.predicate} has no declared range; the Z3 backend needs one") from None
 
 
 def _max_abs(e: ir.Expr, space: TaskSpace) -> float:
-    lo, hi = value_range(e, space)
-    m = max(abs(lo), abs(hi))
-    for c in ir.children(e):
-        m = max(m, _max_abs(c, space))
-    if isinstance(e, ir.Call) and e.fn in ("manhattan", "chebyshev", "adjacent"):
-        # component differences are intermediate values too
-        (a0, a1), (b0, b1) = value_range(e.args[0], space), value_range(e.args[1], space)
-        m = max(m, abs(a1 - b0), abs(b1 - a0)) * (e.args[0].type.dims[0] if e.fn != "chebyshev" else 1)
-    return m
+    try:
+        return ranges.intermediate_max_abs(e, space)
+    except ranges.UnboundedRange as err:
+        raise Z3BackendError(f"predicate {err.predicate} has no declared range; the Z3 backend needs one") from None
 
 
 def formula_width(f: ir.Formula | ir.Expr, space: TaskSpace, minimum: int = 8) -> int:

@@ -5,7 +5,9 @@ from. Backends (JAX here, Z3 in verify/, plain Python for tests and baselines) w
 none of them ever sees model text.
 
 Semantics stated once, for every backend:
-- int arithmetic is exact on small integers; int and float mix by promotion to float;
+- int arithmetic is exact: the type checker proves every int subexpression stays inside int32
+  (mrbt_jax/logic/ranges.py); a float value never meets an int value of the state (only int
+  literals exact in float32 are promoted to float);
 - `x == -1` on a vector means every element is -1 (the sentinel), `a == b` on vectors means all
   elements equal, `a != b` is its negation;
 - indexing a predicate by a value that is the sentinel -1 (e.g. `key_pos[carrying_color]` while

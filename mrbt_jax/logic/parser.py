@@ -11,14 +11,24 @@ the text is never evaluated. Grammar (Python syntax, restricted):
              | NAME | NAME "[" expr "]" ... | "task." VAR | INT | FLOAT | True | False
     NAME    := a predicate of the schema, a schema constant (e.g. OPEN) or a domain value in
                upper case (e.g. RED)
+
+One arithmetic semantics for every backend (JAX: int32/float32; Python and Z3: exact) is
+enforced here, so that they agree on every formula this accepts:
+- a float value (a float literal such as 1.0, or float arithmetic) never meets an integer value
+  of the state (an int predicate or arithmetic over one): that is a type error with a hint, as
+  is an integer literal too large to be exact in float32 meeting a float;
+- every integer subexpression is proved, by interval analysis from the predicates' declared
+  ranges (mrbt_jax.logic.ranges), to stay inside int32; otherwise a type error names the
+  subexpression and its range.
 """
 
 from __future__ import annotations
 
 import ast
 import difflib
+import math
 
-from mrbt_jax.logic import ir
+from mrbt_jax.logic import ir, ranges
 from mrbt_jax.logic.ir import BOOL, FLOAT, INT, Type
 from mrbt_jax.schema import SENTINEL, TaskSpace
 
@@ -148,6 +158,9 @@ class _Checker:
         if isinstance(v, bool):
             return ir.Const(BOOL, self.pos(node), v)
         if isinstance(v, int):
+            if not ranges.INT32_MIN <= v <= ranges.INT32_MAX:
+                self.err(node, f"integer literal {v} is outside int32 [{ranges.INT32_MIN}, {ranges.INT32_MAX}]",
+                         "the runtime evaluates integers in int32")
             return ir.Const(INT, self.pos(node), v)
         if isinstance(v, float):
             return ir.Const(FLOAT, self.pos(node), v)
@@ -214,15 +227,18 @@ class _Checker:
         return ir.Index(Type(base.type.kind, rest, base.type.domain), self.pos(node), base, idx)
 
     def visit_UnaryOp(self, node, depth):
+        if (isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant)
+                and type(node.operand.value) is int and node.operand.value == -ranges.INT32_MIN):
+            return ir.Const(INT, self.pos(node), ranges.INT32_MIN)  # -2147483648 is an int32 literal
         x = self.visit(node.operand, depth)
         if isinstance(node.op, ast.Not):
             self._need_bool(x, node.operand, "not")
             return ir.Not(BOOL, self.pos(node), x)
         if isinstance(node.op, ast.USub):
             if isinstance(x, ir.Const) and x.type.is_numeric:
-                return ir.Const(x.type, self.pos(node), -x.value)
+                return self._int32(ir.Const(x.type, self.pos(node), -x.value), node)
             self._need_numeric_scalar(x, node.operand, "-")
-            return ir.Neg(x.type, self.pos(node), x)
+            return self._int32(ir.Neg(x.type, self.pos(node), x), node)
         if isinstance(node.op, ast.UAdd):
             self._need_numeric_scalar(x, node.operand, "+")
             return x
@@ -239,8 +255,9 @@ class _Checker:
         a, b = self.visit(node.left, depth), self.visit(node.right, depth)
         self._need_numeric_scalar(a, node.left, op)
         self._need_numeric_scalar(b, node.right, op)
+        self._no_mix([(a, node.left), (b, node.right)], op)
         t = FLOAT if FLOAT in (a.type, b.type) else INT
-        return ir.Arith(t, self.pos(node), op, a, b)
+        return self._int32(ir.Arith(t, self.pos(node), op, a, b), node)
 
     def visit_BoolOp(self, node, depth):
         op = "and" if isinstance(node.op, ast.And) else "or"
@@ -270,7 +287,9 @@ class _Checker:
         self._need_bool(c, node.test, "if")
         a, b = self.visit(node.body, depth), self.visit(node.orelse, depth)
         t = self._join(a, b, node)
-        return ir.IfElse(t, self.pos(node), c, a, b)
+        if t == FLOAT:
+            self._no_mix([(a, node.body), (b, node.orelse)], "if-else")
+        return self._int32(ir.IfElse(t, self.pos(node), c, a, b), node)
 
     def visit_Call(self, node, depth):
         if not isinstance(node.func, ast.Name):
@@ -287,12 +306,13 @@ class _Checker:
         if fn == "abs":
             self._arity(node, fn, args, 1)
             self._need_numeric_scalar(args[0], node.args[0], fn)
-            return ir.Call(args[0].type, pos, fn, args)
+            return self._int32(ir.Call(args[0].type, pos, fn, args), node)
         if fn in ("min", "max"):
             if len(args) < 2:
                 self.err(node, f"{fn}() needs at least two arguments: {_FUNCTIONS[fn]}")
             for a, src in zip(args, node.args):
                 self._need_numeric_scalar(a, src, fn)
+            self._no_mix(list(zip(args, node.args)), f"{fn}()")
             t = FLOAT if any(a.type == FLOAT for a in args) else INT
             return ir.Call(t, pos, fn, args)
         if fn in ("manhattan", "chebyshev", "adjacent"):
@@ -304,12 +324,16 @@ class _Checker:
                              "e.g. manhattan(agent_pos, key_pos[task.key_color])")
             if a.type.dims != b.type.dims:
                 self.err(node, f"{fn}() needs positions of equal length, got {a.type} and {b.type}")
+            if a.type.kind != b.type.kind:
+                self.err(node, f"{fn}() of an integer and a float position: `{self._seg(node.args[0])}` is {a.type}, "
+                         f"`{self._seg(node.args[1])}` is {b.type}", "integer and float values do not mix")
             if fn == "adjacent":
                 if FLOAT in (a.type.element(), b.type.element()):
                     self.err(node, "adjacent() is for integer grid positions", "use chebyshev(p, q) <= eps for floats")
+                self._int32(ir.Call(INT, pos, "manhattan", args), node)  # the distance it compares with 1
                 return ir.Call(BOOL, pos, fn, args)
             t = FLOAT if FLOAT in (a.type.element(), b.type.element()) else INT
-            return ir.Call(t, pos, fn, args)
+            return self._int32(ir.Call(t, pos, fn, args), node)
         if fn == "missing":
             self._arity(node, fn, args, 1)
             if args[0].type.kind == "bool":
@@ -388,7 +412,67 @@ class _Checker:
             right = f"a {dom} value" if tb.kind == "enum" else str(tb)
             self.err(node, f"cannot compare {left} with {right}",
                      f"a {dom} value compares with a {dom} constant ({consts}) or -1 for missing")
+        self._no_mix([(a, sa), (b, sb)], op)
         return ir.Compare(BOOL, pos, op, a, b)
+
+    # -- one arithmetic semantics (see the module docstring) ------------------------------------
+    def _seg(self, node) -> str:
+        seg = ast.get_source_segment(self.src, node) if node is not None else None
+        seg = seg or "this value"
+        return seg if len(seg) <= 80 else seg[:77] + "..."
+
+    def _range_hint(self, e) -> str:
+        preds = sorted(ir.predicates_used(e))
+        parts = []
+        for n in preds:
+            try:
+                lo, hi = ranges.pred_range(self.space, n)
+                parts.append(f"{n} in [{_num(lo)}, {_num(hi)}]")
+            except ranges.UnboundedRange:
+                parts.append(f"{n} unbounded")
+        return ("from the declared ranges " + ", ".join(parts) + "; " if parts else "") + \
+            "use smaller constants, or compare the operands directly (e.g. `x == KEY` instead of `x * c == KEY * c`)"
+
+    def _int32(self, e, node):
+        """e, after proving that its integer values stay inside int32 (the runtime's integers)."""
+        if e.type != INT:
+            return e
+        try:
+            lo, hi = ranges.value_range(e, self.space)
+        except ranges.UnboundedRange as err:
+            self.err(node, f"`{self._seg(node)}`: {err}, so its integer arithmetic cannot be proved to stay "
+                     "inside int32", "compare the predicate directly instead of computing with it")
+        if lo < ranges.INT32_MIN or hi > ranges.INT32_MAX:
+            self.err(node, f"integer overflow: `{self._seg(node)}` ranges over [{_num(lo)}, {_num(hi)}], outside int32 "
+                     f"[{ranges.INT32_MIN}, {ranges.INT32_MAX}] (the runtime computes in int32 and would wrap around, "
+                     "while the verifier computes exactly)", self._range_hint(e))
+        return e
+
+    def _no_mix(self, operands, ctx):
+        """No float value meets an integer value of the state (see the module docstring)."""
+        floats = [(e, n) for e, n in operands if e.type == FLOAT]
+        if not floats:
+            return
+        for e, n in operands:
+            if e.type != INT:
+                continue
+            fe, fn = floats[0]
+            if isinstance(e, ir.Const):
+                if abs(e.value) > ranges.FLOAT32_EXACT_INT:
+                    self.err(n, f"integer literal {e.value} meets the float `{self._seg(fn)}` but is not exact in "
+                             f"float32 (|x| > 2^24)", "use a float literal of a representable value")
+                continue
+            if isinstance(fe, ir.Const):
+                lit = self._seg(fn)
+                whole = float(fe.value).is_integer()
+                self.err(fn, f"float literal {lit} in an integer formula: `{ctx}` combines it with the integer operand "
+                         f"`{self._seg(n)}`",
+                         f"integer predicates take integer literals: write {int(fe.value)} instead of {lit}" if whole
+                         else (f"`{self._seg(n)}` only takes whole values: compare it with a whole number "
+                               f"(e.g. `x <= {math.floor(fe.value)}` for `x <= {lit}`)") if ctx in _CMP.values()
+                         else "integer formulas compute with integers only: use an integer literal")
+            self.err(fn, f"`{ctx}` combines the float `{self._seg(fn)}` with the integer operand `{self._seg(n)}`",
+                     "integer and float values do not mix: use integer literals with integer predicates")
 
     def _join(self, a, b, node):
         if a.type == b.type:
@@ -396,3 +480,7 @@ class _Checker:
         if a.type.is_numeric and b.type.is_numeric and a.type.is_scalar and b.type.is_scalar:
             return FLOAT
         self.err(node, f"the branches of if-else have different types: {a.type} and {b.type}")
+
+
+def _num(x):
+    return int(x) if float(x).is_integer() else x

@@ -13,8 +13,8 @@ from tests.logic.test_parser import VALID
 LR = get_task_space("lockedroom")
 FORMULAS = [parse_formula(t, LR) for t in VALID] + [
     parse_formula(t, LR, expect=None) for t in (
-        "agent_pos[0] * 0.5 - 1", "manhattan(agent_pos, key_pos[carrying_color])",
-        "chebyshev(agent_pos, goal_pos) if missing(carrying_color) else -3", "-agent_pos[1] + max(2, 3.5)",
+        "agent_pos[0] * 5 - 1", "manhattan(agent_pos, key_pos[carrying_color])",
+        "chebyshev(agent_pos, goal_pos) if missing(carrying_color) else -3", "-agent_pos[1] + max(2, 3)",
     )]
 
 

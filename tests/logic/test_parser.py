@@ -45,11 +45,26 @@ def test_ir_shapes():
     assert isinstance(idx, ir.Index) and isinstance(idx.index, ir.TaskVar) and idx.type.dims == (2,)
     chain = parse_formula("0 <= agent_pos[0] < 19", LR).expr
     assert isinstance(chain, ir.BoolOp) and chain.op == "and" and len(chain.args) == 2
-    assert parse_formula("agent_pos[0] * 0.5", LR, expect=None).type == FLOAT
+    pp = get_task_space("pickandplace")
+    assert parse_formula("block_pos[0] * 0.5 + 1", pp, expect=None).type == FLOAT  # an int literal meets a float
 
 
 # (formula, words the message must contain)
 INVALID = [
+    # one arithmetic semantics: no float meets an integer of the state; integers stay inside int32
+    ("agent_pos[0] * 1.0 > 100.0", "float literal 1.0 in an integer formula: `*` combines it with the integer operand "
+                                   "`agent_pos[0]`"),
+    ("manhattan(agent_pos, goal_pos) <= 1.5", "float literal 1.5 in an integer formula"),
+    ("agent_pos[0] + 0.5 > goal_pos[1]", "float literal 0.5"),
+    ("(1.5 if missing(goal_pos) else 2) < agent_pos[0]", "combines the float `1.5 if missing(goal_pos) else 2` with the "
+                                                          "integer operand `agent_pos[0]`"),
+    ("max(agent_pos[0], 2.0) > 3", "float literal 2.0"),
+    ("carrying_type * 65536 * 65536 == KEY * 65536 * 65536 or door_state[YELLOW] != LOCKED",
+     "integer overflow: `carrying_type * 65536 * 65536` ranges over [-4294967296, 42949672960], outside int32"),
+    ("agent_pos[0] * 2147483647 > 1", "integer overflow: `agent_pos[0] * 2147483647` ranges over [0, 38654705646]"),
+    ("-(agent_pos[0] - 2147483647 - 1) > 0", "integer overflow: `-(agent_pos[0] - 2147483647 - 1)`"),
+    ("agent_pos[0] == 4294967296", "integer literal 4294967296 is outside int32"),
+    ("abs(goal_pos[0] * 200000000 - 2000000000) > 0", "integer overflow"),
     ("door_state[task.room_color] ==", "syntax error"),
     ("door_state[task.room_color] = OPEN", "syntax error"),
     ("(agent_pos[0] < 3", "syntax error"),

@@ -25,9 +25,9 @@ FORMULAS = [
     "not (door_state[RED] == LOCKED) and door_state[task.door_color] != CLOSED",
     "agent_pos[0] * agent_pos[1] - 3 * front_pos[0] == 12",
     "agent_dir == EAST and front_pos[0] == agent_pos[0] + 1",
-    "manhattan(agent_pos, goal_pos) <= 1.5",
-    "agent_pos[0] + 0.5 > goal_pos[1]",
-    "(1.5 if missing(goal_pos) else 2) < agent_pos[0]",
+    "manhattan(agent_pos, goal_pos) * 3 <= 4",
+    "agent_pos[0] + 1 > goal_pos[1]",
+    "(1 if missing(goal_pos) else 2) < agent_pos[0]",
     "carrying_color == task.key_color",
     "box_contains[task.key_color] == KEY",
 ]
