@@ -28,7 +28,8 @@ from mrbt_jax.schema import TaskSpace
 from mrbt_jax.spec import FORMAT, MAX_SUBTASKS
 
 NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"
-FIELD_OF_SPEC = {**{s: "completion" for s in COMPLETION_SPECS}, **{s: "proximity" for s in PROXIMITY_SPECS}}
+FIELD_OF_SPEC = {**{s: "completion" for s in COMPLETION_SPECS}, **{s: "proximity" for s in PROXIMITY_SPECS},
+                 "mask_liveness": "masks"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -259,6 +260,13 @@ class Pipeline:
             d = self.subtasks[i]
             stage = f"final: subtask {i + 1} {field}"
             failures = [t for o, t in zip(result.failures, self._failure_texts(result)) if o.subtask == i]
+            if field == "masks":  # a mask check failed: ask for the two masks again, with what failed
+                text = ("Verification of the masks failed:\n\n" + "\n\n".join(failures) + "\n\n"
+                        + self.prompts.masks(self.space, i + 1, len(self.subtasks), d.name))
+                d.navigate_mask, d.interact_mask = self._ask("masks", text, lambda t, fr: parse_masks(t, self.space, fr))
+                self.progress(stage, f"revised: navigate {d.navigate_mask}, interact {d.interact_mask}")
+                spec = self._partial_spec(len(self.subtasks) - 1)
+                continue
             text = self.prompts.debug(field, i + 1, d.name, getattr(d, field), failures, self._verifier_base)
             formula = self._ask(field, text, lambda t, fr: parse_formula_reply(
                 t, field, self.space, self.settings.require_task_vars, fr))
@@ -343,5 +351,6 @@ class Pipeline:
 
     def _still_failing(self, i: int, field: str, result: Verification) -> dict:
         return {"subtask": i, "name": self.subtasks[i].name, "field": field,
-                "formula": getattr(self.subtasks[i], field),
+                "formula": getattr(self.subtasks[i], field) if field != "masks" else
+                {"navigate_mask": self.subtasks[i].navigate_mask, "interact_mask": self.subtasks[i].interact_mask},
                 "failures": [o.to_json() for o in result.failures]}

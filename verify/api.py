@@ -22,7 +22,7 @@ from mrbt_jax.logic import ir, parse_formula
 from mrbt_jax.schema import TaskSpace, get_task_space
 from verify import fetch_model as fm
 from verify import minigrid_model as mm
-from verify.specs import SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
+from verify.specs import MASK_SPECS, SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
 
 INCONCLUSIVE_POLICIES = ("reject", "accept")
 NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"
@@ -159,18 +159,35 @@ def subtask_formulas(spec) -> tuple[TaskSpace, list[SubtaskFormulas]]:
         comp = _formula(getattr(st, "completion", None), space)
         if comp is None:
             raise ValueError(f"subtasks[{i}] has no completion formula: nothing can be verified for it")
+        masks = []
+        for field in ("navigate_mask", "interact_mask"):
+            names = getattr(st, field, None)
+            masks.append(None if names is None else tuple(space.action_index(a) for a in names))
         subs.append(SubtaskFormulas(getattr(st, "name", f"subtask {i}"), comp,
-                                    _formula(getattr(st, "proximity", None), space)))
+                                    _formula(getattr(st, "proximity", None), space), *masks))
     return space, subs
 
 
-def default_checks(subs: Sequence[SubtaskFormulas]) -> list[tuple[str, int | None]]:
+def has_masks(subs: Sequence[SubtaskFormulas]) -> bool:
+    return bool(subs) and all(s.proximity is not None and s.navigate_mask is not None and s.interact_mask is not None
+                              for s in subs)
+
+
+#: task spaces whose mask checks are not in the default list (too slow for now; run them with `checks`)
+MASK_CHECKS_OFF_BY_DEFAULT = tuple(fm.MODELS)
+
+
+def default_checks(subs: Sequence[SubtaskFormulas], task_space: str | None = None) -> list[tuple[str, int | None]]:
+    """The paper's five for what the spec has, then the mask checks when every subtask has its masks
+    (mask liveness per subtask, subtask order) unless the task space is in MASK_CHECKS_OFF_BY_DEFAULT."""
     out: list[tuple[str, int | None]] = []
     for i, st in enumerate(subs):
         out += [("completion_correctness", i), ("completion_nontriviality", i)]
         if st.proximity is not None:
             out += [("proximity_correctness", i), ("proximity_nontriviality", i)]
     out.append(("maximal_reward", None))
+    if has_masks(subs) and task_space not in MASK_CHECKS_OFF_BY_DEFAULT:
+        out += [("mask_liveness", i) for i in range(len(subs))] + [("subtask_order", None)]
     return out
 
 
@@ -220,7 +237,14 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     config = config or VerifyConfig()
     spec = _resolve_spec(spec)
     space, subs = subtask_formulas(spec)
-    checks = default_checks(subs) if checks is None else [(str(a), b) for a, b in checks]
+    notes_checks = []
+    if checks is None:
+        checks = default_checks(subs, space.name)
+        if has_masks(subs) and space.name in MASK_CHECKS_OFF_BY_DEFAULT:
+            notes_checks.append(f"{space.name}: the masks were not verified (mask_liveness, subtask_order are off by "
+                                "default for this task space; run them with only=mask_liveness,subtask_order)")
+    else:
+        checks = [(str(a), b) for a, b in checks]
     for name, idx in checks:
         if name not in SPEC_NAMES:
             raise ValueError(f"unknown specification {name!r}; known: {', '.join(SPEC_NAMES)}")
@@ -228,13 +252,14 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     bmc, step, notes = build_models(space, subs, config)
     checker = Checker(bmc, subs, n_distinct=config.n_distinct, distinct=config.distinct, seed=config.seed,
                       step_model=step)
+    checker.reuse_mask_witnesses = any(name in MASK_SPECS for name, _ in checks)
     results = []
     for k, (name, idx) in enumerate(checks):
         r = checker.run(name, idx, config.timeout_s)
         results.append(r)
         if progress is not None:
             progress(k + 1, len(checks), r)
-    warnings = list(notes)
+    warnings = list(notes) + notes_checks
     for r in results:
         if r.verdict == "inconclusive":
             sub = "" if r.subtask is None else f" subtask {r.subtask}"

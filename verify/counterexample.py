@@ -17,6 +17,8 @@ SPEC_TITLES = {
     "proximity_correctness": "object proximity correctness",
     "proximity_nontriviality": "object proximity non-triviality",
     "maximal_reward": "non-regressive maximal reward",
+    "mask_liveness": "mask liveness",
+    "subtask_order": "subtask order",
 }
 
 SPEC_MEANING = {
@@ -32,6 +34,13 @@ SPEC_MEANING = {
     "maximal_reward": "there must be N distinct initial states/tasks with a trajectory that completes the task by the "
                       "last step H-1 while every completion formula, once true, stays true at the next step "
                       "(non-regressive subtasks, so the MRBT can pay its maximal reward)",
+    "mask_liveness": "there must be N distinct initial states/tasks with a trajectory that takes only the actions "
+                     "the MRBT's masks allow (the navigation mask while phi is false, the interaction mask while phi "
+                     "is true, for the subtask the tree ticks: the first one whose psi is false) on which this subtask "
+                     "is ticked and its completion formula psi turns true",
+    "subtask_order": "there must be N distinct initial states/tasks with a trajectory that takes only the actions the "
+                     "MRBT's masks allow and completes the task by the last step H-1 (the subtasks, in their order, "
+                     "can be executed one after another)",
 }
 
 ACTION_NAMES = mg.ACTIONS

@@ -37,7 +37,9 @@ from verify.minigrid_model import MiniGridModel
 from verify.z3_backend import encode
 
 SPEC_NAMES = ("completion_correctness", "completion_nontriviality", "proximity_correctness",
-              "proximity_nontriviality", "maximal_reward")
+              "proximity_nontriviality", "maximal_reward", "mask_liveness", "subtask_order")
+#: the checks of the masks (beyond the paper's five): they need both masks of every subtask
+MASK_SPECS = ("mask_liveness", "subtask_order")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +47,8 @@ class SubtaskFormulas:
     name: str
     completion: ir.Formula
     proximity: ir.Formula | None = None
+    navigate_mask: tuple[int, ...] | None = None  # eta^{i,1}: allowed action indices while phi is false
+    interact_mask: tuple[int, ...] | None = None  # eta^{i,2}: allowed action indices while phi is true
 
 
 @dataclasses.dataclass
@@ -106,6 +110,15 @@ class Checker:
         for i, st in enumerate(self.subtasks):
             self.psi.append(self._define(f"psi{i}", st.completion))
             self.phi.append(self._define(f"phi{i}", st.proximity) if st.proximity is not None else None)
+        self.has_masks = bool(self.subtasks) and all(
+            st.proximity is not None and st.navigate_mask is not None and st.interact_mask is not None
+            for st in self.subtasks)
+        self._masked_cache: list | None = None
+        #: maximal_reward first looks for mask-obeying solutions (set when the mask checks run too: one
+        #: query then answers maximal_reward, subtask_order and mask_liveness on a spec that passes)
+        self.reuse_mask_witnesses = False
+        self._order_cache: tuple | None = None  # (verdict, found, witnesses) of the subtask_order query
+        self._combined_cache: tuple | None = None  # the same for masked + goal + non-regressive
         ex = None if getattr(model, "free_start", False) else getattr(model, "existential_constraints", None)
         self._ex_base = None if ex is None else list(ex()) + self._defs
         self.step = None
@@ -181,7 +194,8 @@ class Checker:
         finally:
             self.solver.pop()
 
-    def _exists_n(self, prop, timeout_s: float, n: int | None = None):
+    def _exists_n(self, prop, timeout_s: float, n: int | None = None, models: list | None = None,
+                  blocked: Sequence = ()):
         """(verdict, solutions found, first model) for an exists-N-distinct spec.
 
         Models with a nominal sub-model (`existential_constraints`, Fetch) answer existential specs
@@ -209,8 +223,9 @@ class Checker:
         else:
             solver, pushed = self.solver, True
             solver.push()
+        blocks.extend(blocked)  # solutions found elsewhere, already counted by the caller
         try:
-            solver.add(prop)
+            solver.add(prop, *blocks)
             while found < n:
                 r = None
                 for lit in list(hints):
@@ -232,6 +247,8 @@ class Checker:
                     mdl = solver.model()
                     first = mdl if first is None else first
                     found += 1
+                    if models is not None:
+                        models.append(mdl)
                     blocks.append(self._blocking(mdl))
                     solver.add(blocks[-1])
                     if not pushed:  # next, try this plan from another initial state
@@ -252,9 +269,11 @@ class Checker:
     def run(self, spec: str, subtask: int | None, timeout_s: float) -> CheckResult:
         if spec not in SPEC_NAMES:
             raise ValueError(f"unknown specification {spec!r}; known: {', '.join(SPEC_NAMES)}")
-        if spec == "maximal_reward":
+        if spec in MASK_SPECS and not self.has_masks:
+            raise ValueError(f"{spec} needs the proximity formula and both masks of every subtask")
+        if spec in ("maximal_reward", "subtask_order"):
             if subtask is not None:
-                raise ValueError("maximal_reward is checked over all subtasks at once: subtask must be None")
+                raise ValueError(f"{spec} is checked over all subtasks at once: subtask must be None")
         else:
             if subtask is None or not 0 <= subtask < len(self.subtasks):
                 raise ValueError(f"{spec} needs a subtask index in 0..{len(self.subtasks) - 1}, got {subtask!r}")
@@ -381,10 +400,18 @@ class Checker:
         H, k = self.m.H, len(self.subtasks)
         deadline = time.monotonic() + timeout_s
         goal = self.m.goal_at[H - 1]
-        verdict, found, _ = self._exists_n(z3.And(goal, self._persist(range(k))), timeout_s)
+        reused = []
+        if self.has_masks and self.reuse_mask_witnesses:  # mask-obeying solutions first: they answer the mask checks
+            reused = self._combined_solutions(timeout_s / 2)[2][: self.N]
+        verdict, found = "pass", len(reused)
+        if found < self.N:
+            verdict, more, _ = self._exists_n(z3.And(goal, self._persist(range(k))),
+                                              max(0.1, deadline - time.monotonic()), n=self.N - found,
+                                              blocked=[self._blocking(w) for w in reused])
+            found += more
         res = CheckResult("maximal_reward", None, verdict, 0.0, solutions=found)
         if verdict != "fail":
-            res.detail = f"{found} distinct solutions"
+            res.detail = f"{found} distinct solutions" + (f" ({len(reused)} of them mask-obeying)" if reused else "")
             return res
         left = lambda: max(0.1, deadline - time.monotonic())  # noqa: E731
         # which subtask breaks it: the first i for which goal + persistence of psi_0..psi_i has too few solutions
@@ -424,5 +451,200 @@ class Checker:
         else:
             res.debug_prompt = cx.debug_prompt("maximal_reward", i, self.subtasks[i].name,
                                                self._formulas_text(i, False), what, None, self.m.space, [], [])
+        res.detail = what
+        return res
+
+    # -- the masks (checks beyond the paper's five) ---------------------------------------------
+    def ticked(self, i: int, t: int):
+        """Subtask i is the one the MRBT ticks at step t: psi_0..psi_{i-1} hold, psi_i does not."""
+        return z3.And([self.psi[j][t] for j in range(i)] + [z3.Not(self.psi[i][t])])
+
+    def _allowed(self, a, actions):
+        return z3.Or([a == z3.BitVecVal(k, a.size()) for k in actions]) if actions else z3.BoolVal(False)
+
+    def masked(self) -> list:
+        """Every action obeys the mask the MRBT emits at its step (until the goal ends the episode):
+        the ticked subtask's navigation mask while its phi is false, its interaction mask while phi
+        is true, every action once all psi hold (the last condition leaf is ticked)."""
+        if self._masked_cache is None:
+            k, out = len(self.subtasks), []
+            for t in range(self.m.H - 1):
+                a = self.m.actions[t]
+                by_subtask = [z3.And(self.ticked(i, t), z3.If(self.phi[i][t],
+                                                              self._allowed(a, self.subtasks[i].interact_mask),
+                                                              self._allowed(a, self.subtasks[i].navigate_mask)))
+                              for i in range(k)]
+                all_done = z3.And([self.psi[j][t] for j in range(k)])
+                out.append(z3.Or([self.m.goal_at[t], all_done] + by_subtask))
+            self._masked_cache = out
+        return self._masked_cache
+
+    def _mask_text(self, i: int) -> dict:
+        names = self.m.space.actions
+        st = self.subtasks[i]
+        out = self._formulas_text(i)
+        out[f"navigate_mask eta^{{{i},1}}"] = "[" + ", ".join(names[a] for a in st.navigate_mask) + "]"
+        out[f"interact_mask eta^{{{i},2}}"] = "[" + ", ".join(names[a] for a in st.interact_mask) + "]"
+        return out
+
+    def _mask_labels(self, i: int | None) -> dict:
+        labels = self._labels()
+        for j in range(len(self.subtasks)) if i is None else [i]:
+            labels[f"ticked_{j}"] = [self.ticked(j, t) for t in range(self.m.H)]
+        return labels
+
+    def _mask_cex(self, spec, i, mdl, what, focus, formulas, label_names, tick_of):
+        traj = cx.decode_trajectory(self.m, mdl, self._mask_labels(tick_of))
+        pool = [st.completion for st in self.subtasks] + [st.proximity for st in self.subtasks]
+        prompt = cx.debug_prompt(spec, i, None if i is None else self.subtasks[i].name, formulas, what, traj,
+                                 self.m.space, self._preds_of(pool), label_names, focus)
+        traj["violation"] = {"steps": list(focus), "what": what}
+        return traj, prompt
+
+    def _first_step(self, mdl, terms) -> int | None:
+        ev = lambda b: z3.is_true(mdl.eval(b, model_completion=True))  # noqa: E731
+        return next((t for t, b in enumerate(terms) if ev(b)), None)
+
+    def _combined_solutions(self, timeout_s: float):
+        """Witnesses of exists N distinct: mask-obeying, goal-reaching, non-regressive trajectories,
+        computed once per Checker. Each is a solution of maximal_reward, of subtask_order and, when
+        subtask i completes on it while ticked, of mask_liveness(i): on a spec that passes, this one
+        query answers all of them (the masked search is no slower than maximal reward's own)."""
+        if self._combined_cache is None or (self._combined_cache[0] == "inconclusive"
+                                             and self._combined_cache[1] < self.N):
+            models: list = []
+            H, k = self.m.H, len(self.subtasks)
+            v, found, _ = self._exists_n(z3.And(self.masked() + [self.m.goal_at[H - 1], self._persist(range(k))]),
+                                         timeout_s, models=models)
+            self._combined_cache = (v, found, models)
+        return self._combined_cache
+
+    def _order_solutions(self, timeout_s: float):
+        """(verdict, found, witnesses) of exists N distinct mask-obeying goal-reaching trajectories,
+        computed once per Checker: subtask_order's query, whose witnesses also count for mask liveness."""
+        if self._order_cache is None or self._order_cache[0] == "inconclusive":
+            deadline = time.monotonic() + timeout_s
+            _, _, reused = self._combined_solutions(timeout_s / 2)
+            models = list(reused[: self.N])
+            v, found = "pass", len(models)
+            if found < self.N:
+                v, more, _ = self._exists_n(z3.And(self.masked() + [self.m.goal_at[self.m.H - 1]]),
+                                            max(0.1, deadline - time.monotonic()), n=self.N - found, models=models,
+                                            blocked=[self._blocking(w) for w in models])
+                found += more
+            self._order_cache = (v, found, models)
+        return self._order_cache
+
+    def _completes_ticked(self, i: int):
+        H = self.m.H
+        return z3.Or([z3.And(self.ticked(i, t), z3.Not(self.m.goal_at[t]), self.psi[i][t + 1]) for t in range(H - 1)])
+
+    def _mask_liveness(self, i, timeout_s):
+        """exists N distinct: a mask-obeying trajectory on which subtask i is ticked at some step t
+        (before the goal) and psi_i holds at t+1. On failure, why: never ticked (an earlier subtask
+        blocks it), the navigation mask never reaches phi_i while it is ticked, or the interaction
+        mask never completes psi_i from phi_i within the horizon."""
+        H = self.m.H
+        deadline = time.monotonic() + timeout_s
+        left = lambda: max(0.1, deadline - time.monotonic())  # noqa: E731
+        live = [self.ticked(i, t) for t in range(H)]
+        done = self._completes_ticked(i)
+        # the subtask_order witnesses (mask-obeying, goal-reaching) on which subtask i completes while ticked
+        # count first: in the usual case they are all N solutions and no further query runs
+        _, _, witnesses = self._order_solutions(timeout_s / 2)
+        reused = [w for w in witnesses if z3.is_true(w.eval(done, model_completion=True))][: self.N]
+        verdict, found = "pass", len(reused)
+        if found < self.N:
+            verdict, more, _ = self._exists_n(z3.And(self.masked() + [done]), left(), n=self.N - found,
+                                              blocked=[self._blocking(w) for w in reused])
+            found += more
+        res = CheckResult("mask_liveness", i, verdict, 0.0, solutions=found)
+        if verdict != "fail":
+            res.detail = f"{found} distinct solutions" + (f" ({len(reused)} of them witnesses of subtask_order)" if reused else "")
+            return res
+        st, names = self.subtasks[i], self.m.space.actions
+        nav = ", ".join(names[a] for a in st.navigate_mask)
+        act = ", ".join(names[a] for a in st.interact_mask)
+        few = (f"only {found} distinct initial states/tasks (of {self.N} required) have" if found
+               else "no initial state/task has")
+        if found:
+            res.detail = (f"{few} a mask-obeying trajectory that completes psi_{i} within H={H} steps (subtask {i} "
+                          f"is ticked and completed under its masks only from those)")
+            res.debug_prompt = cx.debug_prompt("mask_liveness", i, st.name, self._mask_text(i), res.detail, None,
+                                               self.m.space, [], [])
+            return res
+        ticked_at = [z3.And(live[t], z3.Not(self.m.goal_at[t])) for t in range(H)]
+        v1, _, m1 = self._exists_n(z3.And(self.masked() + [z3.Or(ticked_at)]), left(), n=1)
+        if v1 == "fail":
+            what = (f"{few} a mask-obeying trajectory that completes psi_{i}: subtask {i} is never even ticked "
+                    f"within H={H} steps (an earlier subtask cannot be completed under its masks, or is undone; "
+                    f"see subtask_order and the earlier subtasks' mask_liveness)")
+            res.detail = what
+            res.debug_prompt = cx.debug_prompt("mask_liveness", i, st.name, self._mask_text(i), what, None,
+                                               self.m.space, [], [])
+            return res
+        near = [z3.And(ticked_at[t], self.phi[i][t]) for t in range(H)]
+        v2, _, m2 = self._exists_n(z3.And(self.masked() + [z3.Or(near)]), left(), n=1)
+        if v2 == "fail" and m1 is not None:
+            t0 = self._first_step(m1, ticked_at)
+            what = (f"{few} a mask-obeying trajectory that completes psi_{i}: subtask {i} is ticked (e.g. from step "
+                    f"{t0} below), but its navigation mask [{nav}] never reaches phi_{i} while it is ticked, within "
+                    f"H={H} steps")
+            res.counterexample, res.debug_prompt = self._mask_cex(
+                "mask_liveness", i, m1, what, [t0], self._mask_text(i), [f"ticked_{i}", f"psi_{i}", f"phi_{i}"], i)
+        elif m2 is not None:
+            t0 = self._first_step(m2, near)
+            what = (f"{few} a mask-obeying trajectory that completes psi_{i}: the navigation mask reaches phi_{i} "
+                    f"(e.g. at step {t0} below), but from there the interaction mask [{act}] never makes psi_{i} "
+                    f"true within H={H} steps (does it lack the action the subtask needs?)")
+            res.counterexample, res.debug_prompt = self._mask_cex(
+                "mask_liveness", i, m2, what, [t0], self._mask_text(i), [f"ticked_{i}", f"psi_{i}", f"phi_{i}"], i)
+        else:
+            what = f"{few} a mask-obeying trajectory that completes psi_{i} within H={H} steps"
+            res.debug_prompt = cx.debug_prompt("mask_liveness", i, st.name, self._mask_text(i), what, None,
+                                               self.m.space, [], [])
+        res.detail = what
+        return res
+
+    def _subtask_order(self, _i, timeout_s):
+        """exists N distinct: a mask-obeying trajectory that reaches the task goal by step H-1."""
+        H, k = self.m.H, len(self.subtasks)
+        deadline = time.monotonic() + timeout_s
+        left = lambda: max(0.1, deadline - time.monotonic())  # noqa: E731
+        verdict, found, _ = self._order_solutions(timeout_s)
+        res = CheckResult("subtask_order", None, verdict, 0.0, solutions=found)
+        if verdict != "fail":
+            res.detail = f"{found} distinct solutions"
+            return res
+        few = (f"only {found} distinct initial states/tasks (of {self.N} required) have" if found
+               else "no initial state/task has")
+        # how far the tree gets: the last subtask that a mask-obeying trajectory can tick
+        reach, mdl = -1, None
+        for i in range(k):
+            ticked_at = z3.Or([z3.And(self.ticked(i, t), z3.Not(self.m.goal_at[t])) for t in range(H)])
+            v, _, m_i = self._exists_n(z3.And(self.masked() + [ticked_at]), left(), n=1)
+            if v != "pass":
+                break
+            reach, mdl = i, m_i
+        formulas = {f"subtask {j}": self.subtasks[j].name for j in range(k)}
+        formulas["task goal g"] = self.m.space.goal
+        if reach == -1:
+            what = f"{few} a mask-obeying trajectory that reaches the task goal within H={H} steps"
+            res.detail = what
+            res.debug_prompt = cx.debug_prompt("subtask_order", None, None, formulas, what, None, self.m.space, [], [])
+            return res
+        if reach < k - 1:
+            what = (f"{few} a mask-obeying trajectory that reaches the task goal within H={H} steps: the tree never "
+                    f"gets past subtask {reach} ({self.subtasks[reach].name!r}), so subtask {reach + 1} "
+                    f"({self.subtasks[reach + 1].name!r}) is never ticked; is the order of the subtasks right, and "
+                    f"do subtask {reach}'s masks allow completing it?")
+        else:
+            what = (f"{few} a mask-obeying trajectory that reaches the task goal within H={H} steps, though every "
+                    f"subtask is ticked on some trajectory; the last one, {reach} ({self.subtasks[reach].name!r}), "
+                    f"does not lead to the goal under its masks")
+        t0 = self._first_step(mdl, [z3.And(self.ticked(reach, t), z3.Not(self.m.goal_at[t])) for t in range(H)])
+        res.counterexample, res.debug_prompt = self._mask_cex(
+            "subtask_order", None, mdl, what, [t0], formulas,
+            [f"ticked_{j}" for j in range(k)] + [f"psi_{j}" for j in range(k)], None)
         res.detail = what
         return res

@@ -202,3 +202,28 @@ def test_inconclusive_debug_prompt_names_z3s_reason():
     assert "Z3 gave up after 0.11 s" in text and "sat.giveup" in text and "float" in text
     assert "in time" not in text
     assert "A simpler formula" in PROMPTS.inconclusive("solver timeout after 60.0 s (limit 60 s)")
+
+
+def test_a_failed_mask_check_asks_for_the_masks_again():
+    from tests.llm.fakes import masks_reply
+
+    class WantsPickup(PassingVerifier):
+        """Fails mask liveness of subtask 2 (0-based 1) until its interact mask has pickup."""
+        def check(self, spec, checks):
+            self.calls.append((spec, checks))
+            if checks is None and "pickup" not in spec["subtasks"][1]["interact_mask"]:
+                return Verification(False, (CheckOutcome("mask_liveness", 1, "fail", 1.0,
+                                                         debug_prompt="the interaction mask [left, right] never makes "
+                                                                      "psi_1 true"),))
+            return super().check(spec, checks)
+
+    script = good_script()
+    # subtask 2's masks first come without pickup; the revision after the failed check adds it
+    script[1 + 3 * 1 + 2] = masks_reply(["left", "right", "forward"], ["left", "right"])
+    script.append(masks_reply(["left", "right", "forward"], ["left", "right", "pickup"]))
+    result, client, _ = run(script, WantsPickup())
+    assert result.status == "verified", result.reason
+    last = client.requests[-1].last_user_message
+    assert "Verification of the masks failed" in last and "never makes psi_1 true" in last and "interact_mask" in last
+    assert result.subtasks[1].interact_mask == ["left", "right", "pickup"] or \
+        tuple(result.subtasks[1].interact_mask) == ("left", "right", "pickup")

@@ -14,8 +14,10 @@ from verify import run as cli
 def test_shipped_doorkey_spec_passes_with_report_roundtrip():
     rep = verify_spec(load_spec("experiments/specs/doorkey.yaml"), VerifyConfig())
     assert rep.passed, rep.table()
-    assert [r.verdict for r in rep.results] == ["pass"] * 13
-    assert {(r.spec, r.subtask) for r in rep.results} >= {("maximal_reward", None), ("proximity_correctness", 2)}
+    assert [r.verdict for r in rep.results] == ["pass"] * 17  # the paper's five (13 checks) and the 4 mask checks
+    assert {(r.spec, r.subtask) for r in rep.results} >= {("maximal_reward", None), ("proximity_correctness", 2),
+                                                          ("mask_liveness", 2), ("subtask_order", None)}
+    assert rep.verified and rep.status == "verified"
     assert all(r.seconds < 60 for r in rep.results)
     back = Report.from_json(rep.to_json())
     assert back.to_dict() == rep.to_dict() and back.passed
