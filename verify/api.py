@@ -1,8 +1,9 @@
-"""verify_spec: run the five specifications on an MRBT spec and return a Report.
+"""verify_spec: run the paper's five specifications and the mask checks on an MRBT spec and
+return a Report.
 
     from verify import verify_spec, VerifyConfig, Report
     report = verify_spec(spec, VerifyConfig(horizon=25, n_distinct=10, timeout_s=60.0,
-                                            inconclusive="accept"), checks=None)
+                                            inconclusive="reject"), checks=None)
 
 `spec` is a `mrbt_jax.spec.Spec` (or anything `load_spec` accepts: a path or a mapping).
 `checks` = None runs everything the (possibly partial) spec allows; otherwise a list of

@@ -68,6 +68,11 @@ def test_cli_exit_codes(tmp_path, capsys):
     assert "unknown key" in capsys.readouterr().err
     assert cli.exit_code(["config=doorkey", "only=nonsense"]) == cli.EXIT_USAGE
     assert cli.exit_code([f"spec={tmp_path}/missing.yaml"]) == cli.EXIT_USAGE
+    bad = tmp_path / "bad.yaml"
+    spec = load_spec("experiments/specs/doorkey.yaml").to_dict()
+    spec["subtasks"][0]["completion"] = "True"
+    bad.write_text(json.dumps(spec))
+    assert cli.exit_code([f"spec={bad}", f"out={out}", "only=completion_nontriviality:0"]) == cli.EXIT_FAILED
     args = ["config=doorkey", f"out={out}", "only=completion_nontriviality:0", "timeout_s=0.001"]
     assert cli.exit_code(args) == cli.EXIT_INCONCLUSIVE
     assert cli.exit_code(args + ["inconclusive=accept"]) == cli.EXIT_VERIFIED

@@ -93,9 +93,7 @@ def z3_subtasks(subs):
                             tuple(SPACE.action_index(a) for a in s["interact_mask"])) for s in subs]
 
 
-@pytest.mark.parametrize("case", ["shipped", "no pickup",
-                                  pytest.param("swapped", marks=pytest.mark.slow),
-                                  pytest.param("no forward", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("case", ["shipped", "no pickup", "swapped", "no forward"])
 def test_mask_checks_count_exactly_what_exhaustive_enumeration_counts(case):
     subs = SHIPPED if case == "shipped" else mutant(case)
     tree = TreeOracle(subs)
