@@ -27,7 +27,9 @@ from llm.verifier import COMPLETION_SPECS, PROXIMITY_SPECS, Check, Verification,
 from mrbt_jax.schema import TaskSpace
 from mrbt_jax.spec import FORMAT, MAX_SUBTASKS
 
-FIELD_OF_SPEC = {**{s: "completion" for s in COMPLETION_SPECS}, **{s: "proximity" for s in PROXIMITY_SPECS}}
+NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"
+FIELD_OF_SPEC = {**{s: "completion" for s in COMPLETION_SPECS}, **{s: "proximity" for s in PROXIMITY_SPECS},
+                 "mask_liveness": "masks"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +153,7 @@ class Pipeline:
         self.requests = 0
         self.corrections = 0
         self.final: Verification | None = None
+        self.inconclusive_accepted = False
 
     # -- entry point ------------------------------------------------------------------------------
     def run(self) -> PipelineResult:
@@ -166,6 +169,9 @@ class Pipeline:
                 reason = "each formula verified on its own; the full-spec check was turned off"
             if not reason:
                 reason = "every check passed"
+            if self.inconclusive_accepted:
+                status, reason = "unverified", NOT_VERIFIED_ACCEPTED + " (" + reason.replace(
+                    "every check passed", "no check failed") + ")"
         except PipelineStopped as e:
             status, reason, still = "failed", e.reason, e.still_failing
         except (LLMError, VerifierCrashed) as e:
@@ -254,6 +260,13 @@ class Pipeline:
             d = self.subtasks[i]
             stage = f"final: subtask {i + 1} {field}"
             failures = [t for o, t in zip(result.failures, self._failure_texts(result)) if o.subtask == i]
+            if field == "masks":  # a mask check failed: ask for the two masks again, with what failed
+                text = ("Verification of the masks failed:\n\n" + "\n\n".join(failures) + "\n\n"
+                        + self.prompts.masks(self.space, i + 1, len(self.subtasks), d.name))
+                d.navigate_mask, d.interact_mask = self._ask("masks", text, lambda t, fr: parse_masks(t, self.space, fr))
+                self.progress(stage, f"revised: navigate {d.navigate_mask}, interact {d.interact_mask}")
+                spec = self._partial_spec(len(self.subtasks) - 1)
+                continue
             text = self.prompts.debug(field, i + 1, d.name, getattr(d, field), failures, self._verifier_base)
             formula = self._ask(field, text, lambda t, fr: parse_formula_reply(
                 t, field, self.space, self.settings.require_task_vars, fr))
@@ -314,6 +327,8 @@ class Pipeline:
         verdicts = ", ".join(f"{o.spec}{'' if o.subtask is None else f'[{o.subtask + 1}]'}={o.verdict}"
                              for o in result.outcomes)
         self.progress(stage, f"{'passed' if result.passed else 'FAILED'} in {time.monotonic() - t0:.1f}s: {verdicts}")
+        if result.passed and any(o.verdict == "inconclusive" for o in result.outcomes):
+            self.inconclusive_accepted = True  # passed only because inconclusive=accept
         return result
 
     def _log_verify(self, stage, i, field, round_, formula, result: Verification) -> None:
@@ -336,5 +351,6 @@ class Pipeline:
 
     def _still_failing(self, i: int, field: str, result: Verification) -> dict:
         return {"subtask": i, "name": self.subtasks[i].name, "field": field,
-                "formula": getattr(self.subtasks[i], field),
+                "formula": getattr(self.subtasks[i], field) if field != "masks" else
+                {"navigate_mask": self.subtasks[i].navigate_mask, "interact_mask": self.subtasks[i].interact_mask},
                 "failures": [o.to_json() for o in result.failures]}

@@ -1,8 +1,9 @@
-"""verify_spec: run the five specifications on an MRBT spec and return a Report.
+"""verify_spec: run the paper's five specifications and the mask checks on an MRBT spec and
+return a Report.
 
     from verify import verify_spec, VerifyConfig, Report
     report = verify_spec(spec, VerifyConfig(horizon=25, n_distinct=10, timeout_s=60.0,
-                                            inconclusive="accept"), checks=None)
+                                            inconclusive="reject"), checks=None)
 
 `spec` is a `mrbt_jax.spec.Spec` (or anything `load_spec` accepts: a path or a mapping).
 `checks` = None runs everything the (possibly partial) spec allows; otherwise a list of
@@ -22,9 +23,10 @@ from mrbt_jax.logic import ir, parse_formula
 from mrbt_jax.schema import TaskSpace, get_task_space
 from verify import fetch_model as fm
 from verify import minigrid_model as mm
-from verify.specs import SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
+from verify.specs import MASK_SPECS, SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
 
-INCONCLUSIVE_POLICIES = ("accept", "reject")
+INCONCLUSIVE_POLICIES = ("reject", "accept")
+NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,7 +34,8 @@ class VerifyConfig:
     horizon: int = 25
     n_distinct: int = 10
     timeout_s: float = 60.0  # per specification check
-    inconclusive: str = "accept"  # accept (with a warning, the paper's policy) | reject
+    inconclusive: str = "reject"  # reject: inconclusive = not passed | accept (the paper's policy: passes, but
+    #                              the report says "not verified (inconclusive accepted)")
     distinct: str = "initial"  # what N distinct solutions differ in: initial | trajectory
     induction: bool = True  # try one-step induction before bounded search for universal specs
     symmetry: str = "auto"  # auto: fix LockedRoom's colouring when no formula names a colour | off
@@ -70,12 +73,31 @@ class Report:
         return all(r.verdict in ok for r in self.results)
 
     @property
+    def verified(self) -> bool:
+        """Every check passed (no inconclusive verdict, whatever the policy)."""
+        return all(r.verdict == "pass" for r in self.results)
+
+    @property
+    def inconclusive(self) -> list[CheckResult]:
+        return [r for r in self.results if r.verdict == "inconclusive"]
+
+    @property
+    def status(self) -> str:
+        """verified | failed (a check failed) | inconclusive (rejected) | not verified (inconclusive accepted)."""
+        if any(r.verdict == "fail" for r in self.results):
+            return "failed"
+        if self.verified:
+            return "verified"
+        return NOT_VERIFIED_ACCEPTED if self.config.inconclusive == "accept" else "inconclusive"
+
+    @property
     def failures(self) -> list[CheckResult]:
         return [r for r in self.results if r.verdict == "fail"]
 
     def to_dict(self) -> dict:
         return {"format": "mrbt-verification/1", "task_space": self.task_space,
                 "config": dataclasses.asdict(self.config), "passed": self.passed,
+                "verified": self.verified, "status": self.status,
                 "total_seconds": self.total_seconds, "created": self.created, "subtasks": self.subtasks,
                 "model": self.model, "warnings": self.warnings, "results": [r.to_dict() for r in self.results]}
 
@@ -103,7 +125,8 @@ class Report:
             out.append("  ".join(c.ljust(w) for c, w in zip(row[:4], widths)) + "  " + row[4])
             if k == 0:
                 out.append("-" * (sum(widths) + 8 + 6))
-        verdict = "PASSED" if self.passed else "FAILED"
+        verdict = {"verified": "PASSED (verified)", "failed": "FAILED", "inconclusive": "FAILED (inconclusive)",
+                   NOT_VERIFIED_ACCEPTED: "PASSED, " + NOT_VERIFIED_ACCEPTED}[self.status]
         out.append(f"{verdict} ({self.task_space}, H={self.config.horizon}, N={self.config.n_distinct}, "
                    f"timeout {self.config.timeout_s:g} s, inconclusive={self.config.inconclusive}) "
                    f"in {self.total_seconds:.1f} s")
@@ -137,18 +160,35 @@ def subtask_formulas(spec) -> tuple[TaskSpace, list[SubtaskFormulas]]:
         comp = _formula(getattr(st, "completion", None), space)
         if comp is None:
             raise ValueError(f"subtasks[{i}] has no completion formula: nothing can be verified for it")
+        masks = []
+        for field in ("navigate_mask", "interact_mask"):
+            names = getattr(st, field, None)
+            masks.append(None if names is None else tuple(space.action_index(a) for a in names))
         subs.append(SubtaskFormulas(getattr(st, "name", f"subtask {i}"), comp,
-                                    _formula(getattr(st, "proximity", None), space)))
+                                    _formula(getattr(st, "proximity", None), space), *masks))
     return space, subs
 
 
-def default_checks(subs: Sequence[SubtaskFormulas]) -> list[tuple[str, int | None]]:
+def has_masks(subs: Sequence[SubtaskFormulas]) -> bool:
+    return bool(subs) and all(s.proximity is not None and s.navigate_mask is not None and s.interact_mask is not None
+                              for s in subs)
+
+
+#: task spaces whose mask checks are not in the default list (too slow for now; run them with `checks`)
+MASK_CHECKS_OFF_BY_DEFAULT = tuple(fm.MODELS)
+
+
+def default_checks(subs: Sequence[SubtaskFormulas], task_space: str | None = None) -> list[tuple[str, int | None]]:
+    """The paper's five for what the spec has, then the mask checks when every subtask has its masks
+    (mask liveness per subtask, subtask order) unless the task space is in MASK_CHECKS_OFF_BY_DEFAULT."""
     out: list[tuple[str, int | None]] = []
     for i, st in enumerate(subs):
         out += [("completion_correctness", i), ("completion_nontriviality", i)]
         if st.proximity is not None:
             out += [("proximity_correctness", i), ("proximity_nontriviality", i)]
     out.append(("maximal_reward", None))
+    if has_masks(subs) and task_space not in MASK_CHECKS_OFF_BY_DEFAULT:
+        out += [("mask_liveness", i) for i in range(len(subs))] + [("subtask_order", None)]
     return out
 
 
@@ -198,7 +238,14 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     config = config or VerifyConfig()
     spec = _resolve_spec(spec)
     space, subs = subtask_formulas(spec)
-    checks = default_checks(subs) if checks is None else [(str(a), b) for a, b in checks]
+    notes_checks = []
+    if checks is None:
+        checks = default_checks(subs, space.name)
+        if has_masks(subs) and space.name in MASK_CHECKS_OFF_BY_DEFAULT:
+            notes_checks.append(f"{space.name}: the masks were not verified (mask_liveness, subtask_order are off by "
+                                "default for this task space; run them with only=mask_liveness,subtask_order)")
+    else:
+        checks = [(str(a), b) for a, b in checks]
     for name, idx in checks:
         if name not in SPEC_NAMES:
             raise ValueError(f"unknown specification {name!r}; known: {', '.join(SPEC_NAMES)}")
@@ -206,18 +253,20 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     bmc, step, notes = build_models(space, subs, config)
     checker = Checker(bmc, subs, n_distinct=config.n_distinct, distinct=config.distinct, seed=config.seed,
                       step_model=step)
+    checker.reuse_mask_witnesses = any(name in MASK_SPECS for name, _ in checks)
     results = []
     for k, (name, idx) in enumerate(checks):
         r = checker.run(name, idx, config.timeout_s)
         results.append(r)
         if progress is not None:
             progress(k + 1, len(checks), r)
-    warnings = list(notes)
+    warnings = list(notes) + notes_checks
     for r in results:
         if r.verdict == "inconclusive":
             sub = "" if r.subtask is None else f" subtask {r.subtask}"
-            policy = "accepted (paper's policy)" if config.inconclusive == "accept" else "rejected"
-            warnings.append(f"{r.spec}{sub}: inconclusive after {config.timeout_s:g} s, {policy}")
+            policy = ("accepted: the spec is NOT verified" if config.inconclusive == "accept"
+                      else "rejected (inconclusive=reject)")
+            warnings.append(f"{r.spec}{sub}: inconclusive ({r.reason or r.detail}), {policy}")
     return Report(task_space=space.name, config=config, results=results,
                   subtasks=[{"name": s.name, "completion": s.completion.source,
                              "proximity": s.proximity.source if s.proximity is not None else None} for s in subs],
