@@ -12,7 +12,7 @@
 - `env.predicates(state)` -> dict name -> array, exactly as `env.task_space.schema` declares;
   `env.task(state)` -> dict task variable -> int32 scalar. These two are the labelling view that
   MRBT formulas read.
-- `step` does not auto-reset; wrap with `mrbt_jax.wrappers.AutoReset` for training loops.
+- `step` does not auto-reset; wrap with `mrbt_jax.autoreset.AutoReset` for training loops.
 Everything is jittable and vmappable; no Python control flow depends on traced values.
 """
 

@@ -22,8 +22,9 @@ import yaml
 from experiments import checkpoint
 from experiments.study import build_study, load_run_spec
 from mrbt_jax import ppo
+from mrbt_jax.autoreset import AutoReset
 from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_int, run
-from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+from mrbt_jax.wrappers import MRBTWrapper
 
 KEYS = ("run", "episodes", "masks", "greedy", "gif", "gif_run", "seed")
 USAGE = ("usage: python -m experiments.evaluate run=<folder> [episodes=100] [masks=run|mrbt|none] "

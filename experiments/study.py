@@ -19,8 +19,9 @@ import envs
 from experiments.config import ConfigError, ppo_config
 from mrbt_jax import ppo
 from mrbt_jax import sharding as shd
+from mrbt_jax.autoreset import AutoReset
 from mrbt_jax.spec_files import spec_for_config
-from mrbt_jax.wrappers import ABLATIONS, AutoReset, MRBTWrapper
+from mrbt_jax.wrappers import ABLATIONS, MRBTWrapper
 
 
 def make_base_env(cfg: dict):

@@ -27,9 +27,9 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from mrbt_jax.autoreset import AutoReset, batch_step_of
 from mrbt_jax.networks import COMPUTE_DTYPES, DEFAULT_MISSION_VOCAB, network_for, policy_inputs
 from mrbt_jax.sharding import data_size, env_constraint
-from mrbt_jax.wrappers import AutoReset, batch_step_of
 
 #: logit given to forbidden actions: finite, so 0 * log p stays 0 and gradients stay finite
 MASKED_LOGIT = -1e9
@@ -257,14 +257,14 @@ class Trainer(NamedTuple):
 
 
 def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
-    """Build the pure functions of a PPO run on `env` (AutoReset-wrapped, see mrbt_jax.wrappers).
+    """Build the pure functions of a PPO run on `env` (AutoReset-wrapped, see mrbt_jax.autoreset).
 
     `mesh` (mrbt_jax.sharding.make_mesh): the environments of the run are split over its "data"
     axis and the parameters replicated; the program is otherwise the one-device program."""
     config.validate()
     if not isinstance(env, AutoReset):  # finished episodes must restart inside the rollout's scan
         raise TypeError(f"make_trainer needs an auto-resetting environment: wrap it as "
-                        f"mrbt_jax.wrappers.AutoReset(env) (got {type(env).__name__})")
+                        f"mrbt_jax.autoreset.AutoReset(env) (got {type(env).__name__})")
     A = env.num_actions
     N, T = config.num_envs, config.num_steps
     if N % data_size(mesh):

@@ -2,6 +2,6 @@
 specifications, counterexamples and debug prompts, demonstration checks, CLI (`python -m verify.run`)."""
 
 from verify.api import Report, VerifyConfig, load_report, verify_spec
-from verify.specs import SPEC_NAMES, CheckResult
+from verify.properties import SPEC_NAMES, CheckResult
 
 __all__ = ["CheckResult", "Report", "SPEC_NAMES", "VerifyConfig", "load_report", "verify_spec"]

@@ -22,7 +22,7 @@ from mrbt_jax.logic import ir, parse_formula
 from mrbt_jax.schema import TaskSpace, get_task_space
 from verify import fetch_model as fm
 from verify import minigrid_model as mm
-from verify.specs import SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
+from verify.properties import SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
 
 INCONCLUSIVE_POLICIES = ("accept", "reject")
 

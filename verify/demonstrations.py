@@ -24,7 +24,7 @@ import numpy as np
 
 from mrbt_jax.logic import evaluate, parse_formula
 from mrbt_jax.schema import TaskSpace
-from verify.specs import SubtaskFormulas
+from verify.properties import SubtaskFormulas
 
 
 @dataclasses.dataclass

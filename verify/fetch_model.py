@@ -49,7 +49,7 @@ every interval (exact steady grip step, block static or moving with the grip, ga
 0.05 / 0, a released block falling 0.08 m per step). Its reachable states satisfy
 `nominal_invariant`, and from such a state every nominal step is a step of the over-approximation
 (proved with Z3 in tests/verify/test_fetch_specs.py), so its witnesses and counterexamples are the
-model's. verify/specs.py runs existential specs on it and tries it first for counterexamples;
+model's. verify/properties.py runs existential specs on it and tries it first for counterexamples;
 "pass" of a universal spec always comes from the full over-approximation.
 """
 
@@ -373,7 +373,7 @@ class FetchModel:
 
     def existential_constraints(self) -> list:
         """The nominal model over the whole unrolling: same variables, reset and termination as
-        `constraints`, nominal steps instead of the tolerance rules. verify/specs.py runs the
+        `constraints`, nominal steps instead of the tolerance rules. verify/properties.py runs the
         existential specifications (non-triviality, maximal reward) on it: a far smaller search
         (about 10x faster) whose every witness is a trajectory of the over-approximation."""
         s0 = self.states[0]
@@ -381,7 +381,7 @@ class FetchModel:
                 + self._transitions(self.nominal_step))
 
     def existential_hints(self) -> list[list]:
-        """Search hints for existential checks (verify/specs.py tries them first as assumptions):
+        """Search hints for existential checks (verify/properties.py tries them first as assumptions):
         witnesses in which the gripper stays put (every action "open"), then witnesses in which it
         never closes. They restrict the search, never extend it."""
         return [[a == z3.BitVecVal(OPEN, 3) for a in self.actions],

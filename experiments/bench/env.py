@@ -8,7 +8,7 @@ with Farama minigrid measured in the same run as the baseline.
 
 Each JAX measurement runs `total_steps / num_envs` steps (at least 8; `steps` fixes it) of a
 jitted lax.scan over a batched step with uniformly random actions and same-step autoreset (a
-finished env is reset in the step it ends, `mrbt_jax.wrappers.AutoReset`), after one
+finished env is reset in the step it ends, `mrbt_jax.autoreset.AutoReset`), after one
 compile-and-warm-up call; the best of `repeats` timings is reported.
 
 - `autoreset=plain`: `jax.vmap(AutoReset.step)`, which computes a fresh reset for every env on
@@ -50,7 +50,8 @@ FARAMA = {
 
 
 def wrap(name, env, mrbt: bool, mode: str, reset_chunk):
-    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+    from mrbt_jax.autoreset import AutoReset
+    from mrbt_jax.wrappers import MRBTWrapper
 
     if mrbt:
         from mrbt_jax.spec import load_spec

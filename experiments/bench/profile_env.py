@@ -78,7 +78,8 @@ def _leaf_sum(tree):
 def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
     """A jitted rollout(key) -> scalar for one part (its whole output feeds the scalar, so XLA
     keeps all of it)."""
-    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+    from mrbt_jax.autoreset import AutoReset
+    from mrbt_jax.wrappers import MRBTWrapper
 
     base = envs.make(name, stochastic=stochastic)
     if part == "mrbt":

@@ -159,7 +159,8 @@ def make_ours(task, n, steps, mrbt, autoreset=True):
 
     from experiments.bench.baselines.jax_peers import Rollout, random_scan
     from experiments.bench.env import spread_step_counts
-    from mrbt_jax.wrappers import AutoReset, MRBTWrapper, batch_step_of
+    from mrbt_jax.autoreset import AutoReset, batch_step_of
+    from mrbt_jax.wrappers import MRBTWrapper
 
     env = make_base_env(task)
     meta = {"library": "mrbt-jax", "env_id": f"envs.make({task!r})", "observation": "egocentric 7x7x3 + mission"}
@@ -378,7 +379,8 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
     import jax
 
     from mrbt_jax import ppo
-    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+    from mrbt_jax.autoreset import AutoReset
+    from mrbt_jax.wrappers import MRBTWrapper
 
     task = opts["train_task"]
     spec, where = spec_for(task)

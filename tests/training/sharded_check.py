@@ -14,8 +14,9 @@ import yaml
 
 from mrbt_jax import ppo
 from mrbt_jax import sharding as shd
+from mrbt_jax.autoreset import AutoReset
 from mrbt_jax.spec import spec_from_dict
-from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+from mrbt_jax.wrappers import MRBTWrapper
 from tests.training.toy_envs import KeyCorridor, corridor_spec
 
 UPDATES = 3

@@ -16,7 +16,8 @@ from scipy.stats import chi2_contingency
 from envs.minigrid.constants import COLOR, DOOR, GOAL, KEY, LOCKED, STATE, TYPE
 from envs.minigrid.doorkey import DoorKey
 from envs.minigrid.lockedroom import LockedRoom
-from mrbt_jax.wrappers import AutoReset, MRBTWrapper, batch_step_of
+from mrbt_jax.autoreset import AutoReset, batch_step_of
+from mrbt_jax.wrappers import MRBTWrapper
 from tests.training.toy_envs import TRACE_SPEC, TraceEnv
 
 P_MIN = 1e-4

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from mrbt_jax import ppo
+from mrbt_jax.autoreset import AutoReset
 from mrbt_jax.networks import MLPActorCritic
-from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+from mrbt_jax.wrappers import MRBTWrapper
 from tests.training.toy_envs import KeyCorridor, corridor_spec
 
 
@@ -121,7 +122,7 @@ def test_config_validation_and_presets():
         with pytest.raises(ValueError, match=msg):
             ppo.make_config("fast", **bad)
     assert ppo.make_config("fast", lr=1).lr == 1  # an int where a float is declared is a number
-    with pytest.raises(TypeError, match=r"wrap it as mrbt_jax.wrappers.AutoReset\(env\)"):
+    with pytest.raises(TypeError, match=r"wrap it as mrbt_jax.autoreset.AutoReset\(env\)"):
         ppo.make_trainer(ppo.make_config("fast"), _corridor_env("rbt").env)  # the bare MRBTWrapper
 
 

@@ -5,7 +5,8 @@ import pytest
 
 from envs.minigrid.lockedroom import LockedRoom
 from experiments.study import check_mission_range, mission_vocab_of
-from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+from mrbt_jax.autoreset import AutoReset
+from mrbt_jax.wrappers import MRBTWrapper
 
 
 def test_codec_bound_is_static_and_exact():

@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mrbt_jax.wrappers import ABLATIONS, AutoReset, MRBTWrapper
+from mrbt_jax.autoreset import AutoReset
+from mrbt_jax.wrappers import ABLATIONS, MRBTWrapper
 from tests.training.toy_envs import TRACE_SPEC, TraceEnv
 
 # rows: (c1, p1, c2, p2, goal); row 0 is the reset state

@@ -16,7 +16,7 @@ import envs
 from mrbt_jax.logic import evaluate, parse_formula
 from tests.verify import farama_ref as fr
 from verify import minigrid_model as mm
-from verify.specs import Checker, SubtaskFormulas
+from verify.properties import Checker, SubtaskFormulas
 
 SIZE, H = 5, 10
 SPACE = envs.task_space("doorkey")

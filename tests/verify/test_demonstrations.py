@@ -8,7 +8,7 @@ import envs
 from mrbt_jax.logic import parse_formula
 from mrbt_jax.spec import load_spec
 from verify.demonstrations import check_demonstrations, derive_masks, jax_rollouts
-from verify.specs import SubtaskFormulas
+from verify.properties import SubtaskFormulas
 
 pytestmark = pytest.mark.slow  # the BFS expert steps the JAX env ~1e4 times (about 1-2 min on 2 cores)
 

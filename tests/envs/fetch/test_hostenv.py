@@ -118,9 +118,10 @@ def test_training_on_the_c_engine_repeats_bit_for_bit():
     hidden state (each call restarts MjData from the carried state), so every metric and the
     evaluation of the trained policy repeat."""
     from mrbt_jax import ppo
+    from mrbt_jax.autoreset import AutoReset
     from mrbt_jax.spec import load_spec
     from mrbt_jax.spec_files import shipped_spec_path
-    from mrbt_jax.wrappers import AutoReset, MRBTWrapper
+    from mrbt_jax.wrappers import MRBTWrapper
 
     env = AutoReset(MRBTWrapper(envs.make("pickandplace2", stochastic=True, engine="c"),
                                 load_spec(shipped_spec_path("pickandplace2")), "mrbt"))
