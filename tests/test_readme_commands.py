@@ -1,9 +1,11 @@
 """Every `python -m` command that README.md lists works on a fresh clone, in a dry or tiny form:
 the module exists and prints its help, a bad key is a usage error that names the valid keys, and
-the cheap commands run (the LLM replay from the shipped transcript, the tree renderer)."""
+the cheap commands run (the LLM replay from the shipped transcript, the tree renderer). The help
+and bad-key checks also cover every other command of the project (benchmarks, plots)."""
 
 from __future__ import annotations
 
+import ast
 import importlib
 import re
 import runpy
@@ -35,11 +37,34 @@ def readme_commands() -> list[tuple[str, list[str]]]:
 MODULES = sorted({module for module, _ in readme_commands()})
 
 
+def starts_through_cli_run(path: Path) -> bool:
+    """Whether the module's `if __name__ == "__main__":` block calls mrbt_jax.cli's `run`."""
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.If) and "__main__" in ast.unparse(node.test):
+            return any(isinstance(n, ast.Call) and getattr(n.func, "id", None) == "run" for n in ast.walk(node))
+    return False
+
+
+def cli_modules() -> list[str]:
+    """Every module of the project that starts as a command through mrbt_jax.cli.run."""
+    found = []
+    for pkg in ("mrbt_jax", "envs", "verify", "llm", "experiments"):
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            if starts_through_cli_run(path):
+                parts = path.relative_to(ROOT).with_suffix("").parts
+                found.append(".".join(parts[:-1] if parts[-1] == "__main__" else parts))
+    return found
+
+
+CLI_MODULES = sorted(set(cli_modules()) | set(MODULES))
+
+
 def test_readme_lists_the_commands():
     assert {"experiments.run", "verify.run", "llm.generate", "experiments.render"} <= set(MODULES)
+    assert {"experiments.bench", "experiments.bench.env", "experiments.plots"} <= set(CLI_MODULES)
 
 
-@pytest.mark.parametrize("module", MODULES)
+@pytest.mark.parametrize("module", CLI_MODULES)
 def test_module_runs_as_python_m_and_prints_its_help(module, monkeypatch, capsys):
     """What `python -m <module> --help` runs, in this process (a subprocess per command would
     import JAX again each time)."""
@@ -52,7 +77,7 @@ def test_module_runs_as_python_m_and_prints_its_help(module, monkeypatch, capsys
     assert f"python -m {module}" in out  # the tool's own usage, not some other text
 
 
-@pytest.mark.parametrize("module", MODULES)
+@pytest.mark.parametrize("module", CLI_MODULES)
 def test_a_bad_key_is_a_usage_error_naming_the_valid_keys(module, capsys):
     mod = importlib.import_module(module)  # a package's command is its __main__ module's main
     main = mod.main if hasattr(mod, "main") else importlib.import_module(f"{module}.__main__").main

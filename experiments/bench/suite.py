@@ -45,7 +45,7 @@ import time
 import warnings
 from pathlib import Path
 
-from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, parse_int_list, run
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, parse_int_list
 
 WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
 TASKS = ("doorkey", "lockedroom")
@@ -704,6 +704,3 @@ def main(argv=None, log=print):
     log(f"total {meta['total_s']:.0f} s")
     return result
 
-
-if __name__ == "__main__":
-    raise SystemExit(run(main, doc=__doc__))
