@@ -161,7 +161,11 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     env = _corridor_env("rbt")
     cfg = ppo.make_config("fast", **{**SMALL, "total_steps": 16 * 64 * 4})
     trainer = ppo.make_trainer(cfg, env)
-    run = jax.jit(trainer.run, static_argnums=2)
+    # Two chunk lengths, two traces. chex counts them: a third would mean a chunk recompiled, e.g.
+    # because the state restored from the checkpoint came back with another layout (a dtype, a
+    # weak type, a shape), and experiments.run would compile every chunk of a resumed run again.
+    chex.clear_trace_counter()
+    run = jax.jit(chex.assert_max_traces(trainer.run, n=2), static_argnums=2)
     init = jax.jit(trainer.init)  # jitted: one dispatch, not hundreds of eager ops
     rs0 = init(jax.random.key(3))
     full, m_full = run(rs0, None, 4)
@@ -172,8 +176,12 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     step, step_dir = checkpoint.latest(tmp_path)
     assert step == 2
     half, _ = checkpoint.restore(step_dir, jax.eval_shape(lambda: rs0))
-    half, m_b = run(half, None, 2)
+    chex.assert_trees_all_equal_shapes_and_dtypes(half, rs0)
+    half, m_b = run(half, None, 2)  # the restored state reuses the 2-update program: no third trace
     chex.assert_trees_all_equal(full, half)  # bit for bit, every leaf of the runner state
+    chex.assert_tree_shape_prefix(m_b, (2,))  # one row per update of the chunk
+    with pytest.raises(AssertionError, match="traced > 2 times"):  # the counter is live
+        run(half.replace(update=half.update.astype(jnp.float32)), None, 2)
     np.testing.assert_array_equal(np.concatenate([m_a["successes"], m_b["successes"]]), m_full["successes"])
     # vmapped over seeds: seed i of the batch equals the single run with key i
     keys = jax.random.split(jax.random.key(1), 2)
@@ -182,28 +190,6 @@ def test_chunked_run_through_checkpoint_equals_one_run_and_seeds_vmap(tmp_path):
     _, m1 = run(init(keys[1]), None, 4)
     np.testing.assert_allclose(np.asarray(mv["v_loss"][1]), np.asarray(m1["v_loss"]), rtol=1e-5)
     np.testing.assert_array_equal(np.asarray(mv["episodes"][1]), np.asarray(m1["episodes"]))
-
-
-def test_training_chunks_compile_once():
-    """experiments.run trains in chunks of equal length; each chunk after the first must reuse the
-    compiled program. A runner state whose layout drifts between chunks (a dtype, a weak type, a
-    shape) would retrace and recompile every chunk: chex counts the traces."""
-    env = _corridor_env("rbt")
-    cfg = ppo.make_config("fast", **{**SMALL, "total_steps": 16 * 64 * 6})
-    trainer = ppo.make_trainer(cfg, env)
-    chex.clear_trace_counter()
-    run = jax.jit(chex.assert_max_traces(trainer.run, n=1), static_argnums=2)
-    rs0 = jax.jit(trainer.init)(jax.random.key(0))
-    rs = rs0
-    for _ in range(3):
-        rs, metrics = run(rs, None, 2)
-    chex.assert_trees_all_equal_shapes_and_dtypes(rs, rs0)
-    assert int(rs.update) == 6
-    chex.assert_tree_shape_prefix(metrics, (2,))  # one row per update of the chunk
-    chex.assert_shape([metrics["episodes"], metrics["successes"]], (2, cfg.windows_per_update))
-    # the counter is live: a state with a different layout is a second trace, and chex says so
-    with pytest.raises(AssertionError, match="traced > 1 times"):
-        run(rs.replace(update=rs.update.astype(jnp.float32)), None, 2)
 
 
 def test_evaluate_skips_autoreset_but_replays_the_same_first_episodes():
