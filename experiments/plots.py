@@ -28,14 +28,20 @@ COLORS = {"task": "tab:grey", "procedure": "tab:orange", "rbt": "tab:blue", "mrb
 ORDER = ("task", "procedure", "rbt", "mrbt")
 
 
-def load_curves(csv_path: Path, smooth: int = 10, min_episodes: int = 1):
-    """-> {ablation: (env_steps[n], success[seeds, n])} with pooled smoothing over windows; NaN
-    where fewer than min_episodes episodes ended in the pool."""
+def read_window_counts(csv_path: Path) -> dict:
+    """{ablation: {seed: {window: (env_steps, episodes, successes)}}} of a metrics.csv."""
     counts: dict = defaultdict(lambda: defaultdict(dict))
     with open(csv_path) as f:
         for row in csv.DictReader(f):
             counts[row["ablation"]][int(row["seed"])][int(row["window"])] = (
                 int(row["env_steps"]), int(row["episodes"]), int(row["successes"]))
+    return counts
+
+
+def curves_from_counts(counts: dict, smooth: int = 10, min_episodes: int = 1) -> dict:
+    """-> {ablation: (env_steps[n], success[seeds, n])} with pooled smoothing over windows; NaN
+    where fewer than min_episodes episodes ended in the pool. `counts` as `read_window_counts`
+    returns them (experiments.run_outputs builds the same from the metrics in memory)."""
     curves = {}
     for ablation, seeds in counts.items():
         windows = sorted(next(iter(seeds.values())))
@@ -47,6 +53,11 @@ def load_curves(csv_path: Path, smooth: int = 10, min_episodes: int = 1):
             rates.append(pooled_rates(ep, su, smooth, min_episodes))
         curves[ablation] = (steps, np.array(rates))
     return curves
+
+
+def load_curves(csv_path: Path, smooth: int = 10, min_episodes: int = 1):
+    """The curves (`curves_from_counts`) of a metrics.csv."""
+    return curves_from_counts(read_window_counts(Path(csv_path)), smooth, min_episodes)
 
 
 def pooled_rates(episodes, successes, smooth: int = 10, min_episodes: int = 1):
@@ -69,10 +80,15 @@ def pooled_rates(episodes, successes, smooth: int = 10, min_episodes: int = 1):
 
 def first_reach(csv_path: Path, threshold: float = 0.8, smooth: int = 10, min_episodes: int = 1) -> dict:
     """{ablation: env steps of the first pooled window whose seed-mean success >= threshold, or None}."""
+    return first_reach_in(load_curves(Path(csv_path), smooth, min_episodes), threshold)
+
+
+def first_reach_in(curves: dict, threshold: float = 0.8) -> dict:
+    """`first_reach` of curves already built (`curves_from_counts`)."""
     import warnings
 
     out = {}
-    for ablation, (steps, rates) in load_curves(Path(csv_path), smooth, min_episodes).items():
+    for ablation, (steps, rates) in curves.items():
         with np.errstate(invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # pools with too few ended episodes in every seed
             hit = np.nonzero(np.nan_to_num(np.nanmean(rates, 0) if rates.size else rates) >= threshold)[0]
@@ -92,12 +108,16 @@ def run_num_envs(run_dir: Path) -> int:
 
 
 def plot_success(csv_path, out_png, title: str = "", smooth: int = 10, min_episodes: int = 1):
+    return plot_curves(load_curves(Path(csv_path), smooth, min_episodes), out_png, title)
+
+
+def plot_curves(curves: dict, out_png, title: str = ""):
+    """The success plot of curves already built (`curves_from_counts`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves = load_curves(Path(csv_path), smooth, min_episodes)
     fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
     for ablation in sorted(curves, key=lambda a: ORDER.index(a) if a in ORDER else 99):
         steps, rates = curves[ablation]

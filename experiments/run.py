@@ -14,11 +14,12 @@ chunked run equals an unchunked one bit for bit). The run folder holds:
     final_eval.json   evaluation success per run and per ablation (mean, std)
     summary.json      timings (compile separate), throughput, final numbers
     checkpoints/      orbax checkpoints (resume continues the same curve)
+This module is the training loop; experiments/run_outputs.py writes the files from the metrics in
+memory.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import sys
@@ -31,17 +32,13 @@ import numpy as np
 import yaml
 
 from experiments import checkpoint
+from experiments import run_outputs as outputs
 from experiments.config import DEFAULTS, ConfigError, resolve_config
 from experiments.study import build_study, default_seeds, run_dir_name
 from mrbt_jax import sharding as shd
 from mrbt_jax.cli import UsageError, run
 from mrbt_jax.sharding import MeshError
 from mrbt_jax.spec import SpecError
-
-WINDOW_KEYS = ("episodes", "successes", "return_sum", "length_sum", "reward_sum")
-LOSS_KEYS = ("pg_loss", "v_loss", "entropy", "approx_kl", "clip_frac")
-CSV_COLUMNS = ("ablation", "seed", "window", "env_steps", "episodes", "successes", "success_rate",
-               "mean_return", "mean_length") + LOSS_KEYS
 
 
 def chunk_size(num_updates: int, target_chunks: int) -> int:
@@ -55,32 +52,6 @@ def chunk_size(num_updates: int, target_chunks: int) -> int:
         if num_updates % c == 0:
             return c
     return want
-
-
-def write_metrics_csv(path: Path, labels, metrics: dict, window: int):
-    episodes = metrics["episodes"]  # [R, U, W]
-    R, U, W = episodes.shape
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(CSV_COLUMNS)
-        for r, (ablation, seed) in enumerate(labels):
-            for u in range(U):
-                losses = [f"{float(metrics[k][r, u]):.6g}" for k in LOSS_KEYS]
-                for j in range(W):
-                    n = int(episodes[r, u, j])
-                    s = int(metrics["successes"][r, u, j])
-                    idx = u * W + j
-                    sr = f"{s / n:.6g}" if n else ""
-                    ret = f"{float(metrics['return_sum'][r, u, j]) / n:.6g}" if n else ""
-                    length = f"{float(metrics['length_sum'][r, u, j]) / n:.6g}" if n else ""
-                    w.writerow([ablation, seed, idx, (idx + 1) * window, n, s, sr, ret, length, *losses])
-
-
-def _last_success(metrics: dict, labels, ablations, last_windows: int = 5) -> dict[str, float]:
-    e = metrics["episodes"].reshape(len(labels), -1)[:, -last_windows:].sum(-1)
-    s = metrics["successes"].reshape(len(labels), -1)[:, -last_windows:].sum(-1)
-    sr = s / np.maximum(e, 1)
-    return {a: float(np.mean([sr[i] for i, (ab, _) in enumerate(labels) if ab == a])) for a in ablations}
 
 
 def _progress(total, initial, enabled):
@@ -199,10 +170,10 @@ def main(argv: list[str] | None = None) -> Path:
         metrics = m if metrics is None else {k: np.concatenate([metrics[k], m[k]], axis=1) for k in m}
         done += n
         checkpoint.save(run_dir, done, rs, metrics)
-        if primary:
-            write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
+        if primary:  # the curve so far, readable while the run goes on
+            outputs.write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
         if bar is not None:
-            last = _last_success(metrics, labels, study.ablations)
+            last = outputs.last_success(metrics, labels, study.ablations)
             bar.update(n * spu)
             bar.set_postfix({"steps/s": f"{n * spu * study.num_runs / dt:,.0f}",
                              **{f"sr[{a}]": f"{v:.2f}" for a, v in last.items()}})
@@ -215,38 +186,10 @@ def main(argv: list[str] | None = None) -> Path:
     eval_s = time.perf_counter() - t0
     if not primary:
         return run_dir
-    write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
-    per_run = [{"ablation": a, "seed": s, "success_rate": float(ev["success_rate"][i]),
-                "unfinished": int(ev["unfinished"][i]), "mean_length": float(ev["mean_length"][i])}
-               for i, (a, s) in enumerate(labels)]
-    per_ablation = {}
-    for a in study.ablations:
-        xs = [r["success_rate"] for r in per_run if r["ablation"] == a]
-        per_ablation[a] = {"mean": float(np.mean(xs)), "std": float(np.std(xs)), "seeds": len(xs)}
-    final = {"episodes_per_run": cfg["eval_episodes"], "greedy": bool(cfg["eval_greedy"]),
-             "per_ablation": per_ablation, "per_run": per_run}
-    (run_dir / "final_eval.json").write_text(json.dumps(final, indent=2))
+    timings = {"device": device, "placement": placement, "compile_s": compile_s, "train_s": train_s,
+               "steps_trained": steps_trained, "eval_s": eval_s, "wall_s": time.perf_counter() - t_start}
+    summary = outputs.write_run_outputs(run_dir, cfg, study, metrics, ev, timings)
 
-    from experiments.plots import plot_success
-
-    title = f"{cfg['env']}{' (stochastic)' if cfg['stochastic'] else ''}"
-    plot_success(run_dir / "metrics.csv", run_dir / "success.png", title=title, min_episodes=pcfg.num_envs)
-    from experiments.plots import first_reach
-
-    to_80 = {a: None if at is None else {
-        "env_steps": at, "train_wall_s_est": round(at / (nu * spu) * train_s, 1) if train_s else None}
-        for a, at in first_reach(run_dir / "metrics.csv", 0.8, smooth=10, min_episodes=pcfg.num_envs).items()}
-    summary = {"device": device, "placement": placement, "num_runs": study.num_runs, "env_steps_per_run": nu * spu,
-               "compile_s": round(compile_s, 2), "train_s": round(train_s, 2),
-               "env_steps_per_s": round(steps_trained / train_s, 1) if train_s else None,
-               "eval_s": round(eval_s, 2), "wall_s": round(time.perf_counter() - t_start, 2),
-               "last_windows_success": _last_success(metrics, labels, study.ablations),
-               "final_eval_success": {a: v["mean"] for a, v in per_ablation.items()},
-               # first window where the seed-mean success rate (10-window pooled, >= num_envs ended
-               # episodes per pool) reaches 0.8; the wall time is the training time of this command
-               # scaled to that step (compile excluded)
-               "reach_80pct": to_80}
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     return run_dir
 

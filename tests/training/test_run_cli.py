@@ -88,3 +88,9 @@ def test_output_files_name_the_prng_seed(tmp_path):
         assert {(r["ablation"], r["seed"]) for r in csv.DictReader(f)} == {("mrbt", "5"), ("mrbt", "6")}
     final = json.loads((run / "final_eval.json").read_text())
     assert [r["seed"] for r in final["per_run"]] == [5, 6]
+    # the summary, computed from the metrics in memory, says what metrics.csv says
+    from experiments.plots import first_reach, run_num_envs
+
+    summary = json.loads((run / "summary.json").read_text())
+    reach = {a: None if v is None else v["env_steps"] for a, v in summary["reach_80pct"].items()}
+    assert reach == first_reach(run / "metrics.csv", 0.8, smooth=10, min_episodes=run_num_envs(run))
