@@ -23,7 +23,7 @@ from mrbt_jax.logic import ir, parse_formula
 from mrbt_jax.schema import TaskSpace, get_task_space
 from verify import fetch_model as fm
 from verify import minigrid_model as mm
-from verify.specs import MASK_SPECS, SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
+from verify.properties import MASK_SPECS, SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
 
 INCONCLUSIVE_POLICIES = ("reject", "accept")
 NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"

@@ -45,7 +45,7 @@ def test_ir_shapes():
     assert isinstance(idx, ir.Index) and isinstance(idx.index, ir.TaskVar) and idx.type.dims == (2,)
     chain = parse_formula("0 <= agent_pos[0] < 19", LR).expr
     assert isinstance(chain, ir.BoolOp) and chain.op == "and" and len(chain.args) == 2
-    pp = get_task_space("pickandplace")
+    pp = envs.task_space("pickandplace")
     assert parse_formula("block_pos[0] * 0.5 + 1", pp, expect=None).type == FLOAT  # an int literal meets a float
 
 

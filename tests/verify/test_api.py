@@ -47,7 +47,7 @@ def test_an_early_unknown_names_z3s_reason_not_a_timeout():
     from mrbt_jax.logic import ir
     from mrbt_jax.schema import get_task_space
     from verify import minigrid_model as mm
-    from verify.specs import Checker, SubtaskFormulas
+    from verify.properties import Checker, SubtaskFormulas
 
     space = get_task_space("doorkey")
     pos = ir.Index(ir.INT, (1, 0), ir.Pred(ir.Type("int", (2,)), (1, 0), "agent_pos"), ir.Const(ir.INT, (1, 10), 0))

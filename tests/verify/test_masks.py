@@ -23,7 +23,7 @@ from mrbt_jax.tree import build_template, compile_tree
 from tests.verify.test_bfs_oracle import ORACLE, SIZE, SPACE, H
 from verify import VerifyConfig, verify_spec
 from verify import minigrid_model as mm
-from verify.specs import Checker, SubtaskFormulas
+from verify.properties import Checker, SubtaskFormulas
 
 SHIPPED = yaml.safe_load(open("experiments/specs/doorkey.yaml"))["subtasks"]
 
