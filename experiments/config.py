@@ -43,9 +43,11 @@ DEFAULTS: dict[str, Any] = {
     "devices": 1,  # devices to spread the runs over: a count or "all" (mrbt_jax.sharding)
     "mesh": "auto",  # auto | runs | data | runs=R,data=D: which axis the devices split
     "distributed": False,  # call jax.distributed.initialize() first (multi-host; one process per host)
+    "logger": "none",  # none | tensorboard (<run>/tb event files) | wandb (offline by default): experiments.loggers
 }
 
 ABLATION_CHOICES = ("task", "procedure", "rbt", "mrbt", "all")
+LOGGER_CHOICES = ("none", "tensorboard", "wandb")
 
 
 class ConfigError(ValueError):
@@ -148,6 +150,13 @@ def resolve_config(argv: list[str]) -> dict:
 
 
 def validate(cfg: dict) -> dict:
+    if cfg["logger"] not in LOGGER_CHOICES:
+        raise ConfigError(f"logger={cfg['logger']!r}; valid: {', '.join(LOGGER_CHOICES)}")
+    if cfg["logger"] == "wandb":
+        import importlib.util
+
+        if importlib.util.find_spec("wandb") is None:
+            raise ConfigError("logger=wandb needs the wandb package (pip install wandb)")
     if cfg["resume"] is not None:
         return cfg
     if not cfg["env"]:

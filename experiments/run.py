@@ -106,7 +106,7 @@ def prepare(argv: list[str]):
         saved_path = run_dir / "config.yaml"
         if not saved_path.exists():
             raise ConfigError(f"resume={run_dir}: no config.yaml there (not a run folder)")
-        allowed = {"resume", "progress", "devices", "mesh", "distributed"}  # where it runs, not what
+        allowed = {"resume", "progress", "devices", "mesh", "distributed", "logger"}  # where it runs, not what
         extra = [k.split("=")[0] for k in argv if k.split("=")[0] not in allowed]
         if extra:
             raise ConfigError(f"resume takes the run's own config; only {sorted(allowed)} may be given, got {extra}")
@@ -181,6 +181,9 @@ def main(argv: list[str] | None = None) -> Path:
     compiled: dict[int, object] = {}
     compile_s, train_s, steps_trained = 0.0, 0.0, 0  # compile_s: time spent waiting for compiles
     bar = _progress(nu * spu, done * spu, cfg["progress"])
+    from experiments.loggers import make_logger
+
+    logger = make_logger(cfg, run_dir, labels, study.ablations, pcfg.window, done) if primary else None
     while done < nu:
         n = min(chunk, nu - done)
         if n not in compiled:
@@ -198,6 +201,8 @@ def main(argv: list[str] | None = None) -> Path:
         checkpoint.save(run_dir, done, rs, metrics)
         if primary:
             write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
+        if logger is not None:  # TensorBoard / W&B scalars of this chunk, host side
+            logger.log_chunk(metrics, steps_per_s=n * spu * study.num_runs / dt)
         if bar is not None:
             last = _last_success(metrics, labels, study.ablations)
             bar.update(n * spu)
@@ -205,6 +210,8 @@ def main(argv: list[str] | None = None) -> Path:
                              **{f"sr[{a}]": f"{v:.2f}" for a, v in last.items()}})
     if bar is not None:
         bar.close()
+    if logger is not None:
+        logger.close()
 
     # final evaluation with the training wrapper (masks as trained; see experiments.evaluate)
     t0 = time.perf_counter()

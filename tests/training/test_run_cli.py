@@ -83,7 +83,10 @@ def test_output_files_name_the_prng_seed(tmp_path):
         assert (keys[i] == jax.random.key_data(jax.random.key(s))).all()
 
     run = main(TOY + [f"spec={spec}", "seed=5", "seeds=2", "total_steps=4096", "checkpoints=1",
-                      f"out={tmp_path}", "name=s5"])
+                      f"out={tmp_path}", "name=s5", "logger=tensorboard"])
+    from tests.training.test_loggers import assert_tensorboard_matches_metrics_csv
+
+    assert_tensorboard_matches_metrics_csv(run, ("mrbt",))  # TensorBoard's scalars are metrics.csv's
     with open(run / "metrics.csv") as f:
         assert {(r["ablation"], r["seed"]) for r in csv.DictReader(f)} == {("mrbt", "5"), ("mrbt", "6")}
     final = json.loads((run / "final_eval.json").read_text())
