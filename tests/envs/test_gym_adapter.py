@@ -76,8 +76,8 @@ def test_gym_env_range_checks_and_takes_numpy_ints(gym_envs):
         env.step(ok)
 
 
-def _vec(env, n=3, max_steps=3, obs_mode="dict"):
-    return GymVectorEnv(env, n, obs_mode=obs_mode, seed=1, params=_params(env, max_steps))
+def _vec(env, n=3, max_steps=3, obs_mode="dict", render_mode=None):
+    return GymVectorEnv(env, n, obs_mode=obs_mode, seed=1, params=_params(env, max_steps), render_mode=render_mode)
 
 
 def _layout(info):
@@ -125,8 +125,10 @@ def test_vector_env_with_gymnasium_wrappers_and_partial_resets(mrbt_env):
         obs, r, term, trunc, info = env.step(np.array([2, 2, 2]))
     assert trunc.all() and info["episode"]["l"].tolist() == [4, 4, 4]  # same-step mode: 4 steps, not 3
     assert obs.shape == (3, 164) and obs.dtype == np.float32
-    v = _vec(mrbt_env, max_steps=50)
+    v = _vec(mrbt_env, max_steps=50, render_mode="rgb_array")
     v.reset(seed=0)
+    frames = v.render()
+    assert len(frames) == 3 and frames[0].shape == (80, 80, 3) and frames[0].dtype == np.uint8
     # toggle in front of nothing never ends an episode; a done env is reset while others go on
     steps = np.asarray(v._states.env_state.step_count)
     assert steps.tolist() == [0, 0, 0]
