@@ -14,6 +14,7 @@ chunked run equals an unchunked one bit for bit). The run folder holds:
     final_eval.json   evaluation success per run and per ablation (mean, std)
     summary.json      timings (compile separate), throughput, final numbers
     checkpoints/      orbax checkpoints (resume continues the same curve)
+    tb/               TensorBoard event files with logger=tensorboard (experiments.loggers)
 """
 
 from __future__ import annotations

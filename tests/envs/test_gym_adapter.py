@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
-from envs.gym_adapter import OBS_MODES, GymEnv, GymVectorEnv, make
+from envs.gym_adapter import OBS_MODES, GymEnv, GymVectorEnv, _jitted, make
 
 HAS_SB3 = importlib.util.find_spec("sb3_contrib") is not None
 
@@ -134,6 +134,8 @@ def test_vector_env_with_gymnasium_wrappers_and_partial_resets(mrbt_env):
     assert steps.tolist() == [0, 0, 0]
     _, _, term, trunc, info = v.step(np.array([5, 5, 5]))
     assert not (term | trunc).any() and "final_obs" not in info and info["_success"].all()
+    # every adapter over this env (obs modes, params, action dtypes) ran one compiled vector step
+    assert _jitted(mrbt_env)["vector_step"]._cache_size() == 1
 
 
 @pytest.mark.parametrize("bad", [np.array([0, 1, 7]), np.array([-1, 0, 0]), np.array([0, 1]),
