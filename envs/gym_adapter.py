@@ -71,17 +71,24 @@ def _jitted(env) -> dict:
         return _JITS[env]
     except (KeyError, TypeError):
         pass
+    try:  # the cached functions must not keep their env (the cache's key) alive
+        ref = weakref.ref(env)
+    except TypeError:
+        ref = lambda: env  # noqa: E731
 
     def reset(key, params):  # the key split inside the jit: one dispatch per call
         key, k = jax.random.split(key)
-        return (*env.reset(k, params), key)
+        return (*ref().reset(k, params), key)
 
     def step(key, state, action, params):
         key, k = jax.random.split(key)
-        return (*env.step(k, state, action, params), key)
+        return (*ref().step(k, state, action, params), key)
 
-    v_reset = jax.vmap(env.reset, in_axes=(0, None))
-    v_step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    def v_reset(keys, params):
+        return jax.vmap(ref().reset, in_axes=(0, None))(keys, params)
+
+    def v_step(keys, states, actions, params):
+        return jax.vmap(ref().step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
 
     def vector_reset(key, params, num_envs):
         key, k = jax.random.split(key)
