@@ -21,7 +21,7 @@ from experiments.config import ConfigError, ppo_config
 from mrbt_jax import ppo
 from mrbt_jax import sharding as shd
 from mrbt_jax.autoreset import AutoReset
-from mrbt_jax.spec_files import spec_for_config
+from mrbt_jax.spec_files import load_spec_for, spec_for_config
 from mrbt_jax.wrappers import ABLATIONS, MRBTWrapper
 
 
@@ -53,17 +53,8 @@ def run_spec_path(cfg: dict, task_space_name: str) -> Path:
 
 
 def load_run_spec(cfg: dict, task_space_name: str):
-    """The spec of `run_spec_path`, loaded. A spec written for a family name (doorkey) is
-    re-targeted at a resized variant (doorkey-6x6) and validated again."""
-    from mrbt_jax.spec import load_spec, spec_from_dict
-
-    path = run_spec_path(cfg, task_space_name)
-    spec = load_spec(str(path))
-    if spec.task_space != task_space_name:
-        data = spec.to_dict()
-        data["task_space"] = task_space_name
-        spec = spec_from_dict(data, origin=f"{path} (re-targeted at {task_space_name})")
-    return spec, str(path)
+    """The spec of `run_spec_path`, loaded (mrbt_jax.spec_files.load_spec_for)."""
+    return load_spec_for(cfg["spec"], task_space_name)
 
 
 def ablation_list(cfg: dict) -> tuple[str, ...]:

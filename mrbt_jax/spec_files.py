@@ -65,6 +65,21 @@ class ConfigSpec:
     spec: Path  # the spec file it trains with
 
 
+def load_spec_for(spec: str | Path | None, task_space: str):
+    """(spec, path) that a run of `task_space` trains with (`spec_for_config`), loaded. A spec
+    written for a family name (doorkey) is re-targeted at a resized variant (doorkey-6x6) and
+    validated again. The task spaces must be registered (import envs first)."""
+    from mrbt_jax.spec import load_spec, spec_from_dict
+
+    path = spec_for_config(spec, task_space)
+    loaded = load_spec(str(path))
+    if loaded.task_space != task_space:
+        data = loaded.to_dict()
+        data["task_space"] = task_space
+        loaded = spec_from_dict(data, origin=f"{path} (re-targeted at {task_space})")
+    return loaded, str(path)
+
+
 def read_config_file(path: Path) -> dict:
     """The mapping of a YAML config file (experiments.config validates its keys)."""
     data = yaml.safe_load(path.read_text()) or {}

@@ -87,19 +87,31 @@ def test_the_scan_sees_function_level_and_relative_imports(tmp_path, monkeypatch
     assert imported_modules(pkg / "__init__.py") == [(1, "mrbt_jax.sub")]
 
 
+#: top-level packages of the optional extras (pyproject.toml [project.optional-dependencies])
+OPTIONAL_EXTRAS = ("brax", "sb3_contrib", "stable_baselines3", "torch", "tensorboard", "wandb")
+
+
 @pytest.mark.parametrize("layer", LAYERS[:-1])
 def test_importing_a_layer_loads_nothing_above_it(layer):
     """The same rule at run time, in a fresh interpreter: importing every module of a layer
     (and so the layers below it) must not pull in a package above it."""
     modules = sorted({module_name(p) for p in (ROOT / layer).rglob("*.py")} - {f"{layer}.__main__"})
     above = LAYERS[LAYERS.index(layer) + 1:]
+    # modules of an optional extra (envs.fetch.brax_env needs brax) are skipped where it is absent
     code = ("import importlib, sys\n"
-            f"for m in {modules!r}: importlib.import_module(m)\n"
-            f"print(sorted({{m.split('.')[0] for m in sys.modules}} & {set(above)!r}))\n")
+            f"for m in {modules!r}:\n"
+            "    try:\n"
+            "        importlib.import_module(m)\n"
+            "    except ModuleNotFoundError as e:\n"
+            f"        if (e.name or '').split('.')[0] not in {set(OPTIONAL_EXTRAS)!r}:\n"
+            "            raise\n"
+            f"print('ABOVE', sorted({{m.split('.')[0] for m in sys.modules}} & {set(above)!r}))\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300,
                          env={**os.environ, "JAX_PLATFORMS": "cpu"})
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip() == "[]", f"importing {layer} loaded {out.stdout.strip()}"
+    # third-party imports may print (MJX: "Failed to import warp"); the verdict is the last line
+    verdict = [line for line in out.stdout.splitlines() if line.startswith("ABOVE ")]
+    assert verdict == ["ABOVE []"], f"importing {layer} loaded {out.stdout.strip()}"
 
 
 def test_the_library_names_the_envs_package_when_a_task_space_is_not_registered():

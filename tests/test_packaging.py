@@ -15,7 +15,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def _declared() -> list[Requirement]:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    extras = [r for group in project.get("optional-dependencies", {}).values() for r in group]
+    # what README's install commands take: the dependencies and the dev extra (the other extras,
+    # sb3, tb, wandb, brax, are for users who want them and are not pinned)
+    extras = project.get("optional-dependencies", {}).get("dev", [])
     return [Requirement(r) for r in project["dependencies"] + extras]
 
 
