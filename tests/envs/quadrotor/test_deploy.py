@@ -71,9 +71,9 @@ def test_bad_input(tmp_path, capsys):
     code, err = _run([f"run={_fake_run(tmp_path / 'nockpt', checkpoint=False)}"], capsys)
     assert code == 2 and "no checkpoint" in err and len(err.splitlines()) == 1
     # a layout file with one more obstacle cell than the grid's
-    from envs.minigrid.dronesupplier_layout import _CANDIDATES
+    from envs.minigrid.dronesupplier_layout import LAYOUT_PATH
 
-    data = json.loads(next(p for p in _CANDIDATES if p.exists()).read_text())
+    data = json.loads(LAYOUT_PATH.read_text())
     data["obstacle_cells_xy"].append([5, 5])
     other = tmp_path / "other.json"
     other.write_text(json.dumps(data))
