@@ -149,7 +149,7 @@ def device_name(device: str) -> str:
 
 def engine_name(task_space: str, env_kwargs: dict, recorded: str | None = None) -> str:
     """The physics engine a run used: what the run folder recorded (since engine=auto), else the
-    option it was given (the default was MJX before 2026-12-20)."""
+    option it was given (whose default was MJX before engine=auto)."""
     if task_space in MINIGRID:
         return "minigrid"
     return str(recorded or env_kwargs.get("engine", "mjx"))
@@ -455,8 +455,8 @@ def headline_line(row: dict) -> str | None:
     if is_true(row["goal_obs"]) or row["engine"] not in ("minigrid", "c"):
         return None
     if row["engine"] == "c" and row["spec"] in (row["task_space"], ""):
-        # the Fetch configs train with the paper's update since 2026-12-20 (and the specs that
-        # follow the original's tests); the `fast` rows are the earlier configuration
+        # the Fetch configs train with the paper's update (and the specs that follow the
+        # original's tests); the `fast` rows are the earlier configuration
         return FETCH_LINES.get(row["preset"])
     if row["preset"] != "fast":
         return None

@@ -403,15 +403,9 @@ class Checker:
         reused = []
         if self.has_masks and self.reuse_mask_witnesses:  # mask-obeying solutions first: they answer the mask checks
             reused = self._combined_solutions(timeout_s / 2)[2][: self.N]
-        verdict, found = "pass", len(reused)
-        if found < self.N:
-            verdict, more, _ = self._exists_n(z3.And(goal, self._persist(range(k))),
-                                              max(0.1, deadline - time.monotonic()), n=self.N - found,
-                                              blocked=[self._blocking(w) for w in reused])
-            found += more
-        res = CheckResult("maximal_reward", None, verdict, 0.0, solutions=found)
-        if verdict != "fail":
-            res.detail = f"{found} distinct solutions" + (f" ({len(reused)} of them mask-obeying)" if reused else "")
+        res = self._top_up(reused, z3.And(goal, self._persist(range(k))), max(0.1, deadline - time.monotonic()),
+                           "maximal_reward", None, "mask-obeying")
+        if res.verdict != "fail":
             return res
         left = lambda: max(0.1, deadline - time.monotonic())  # noqa: E731
         # which subtask breaks it: the first i for which goal + persistence of psi_0..psi_i has too few solutions
@@ -424,7 +418,7 @@ class Checker:
             if v == "inconclusive":
                 break
         if culprit is None:
-            res.detail = f"only {found} distinct solutions; the failing subtask could not be isolated in time"
+            res.detail = f"only {res.solutions} distinct solutions; the failing subtask could not be isolated in time"
             return res
         i, f = culprit
         if i == -1:
@@ -539,6 +533,19 @@ class Checker:
         H = self.m.H
         return z3.Or([z3.And(self.ticked(i, t), z3.Not(self.m.goal_at[t]), self.psi[i][t + 1]) for t in range(H - 1)])
 
+    def _top_up(self, reused: list, prop, timeout_s: float, spec: str, i: int | None, reused_are: str) -> CheckResult:
+        """N distinct solutions of `prop`, counting `reused` (solutions already found by another
+        query) first and searching only for the rest, blocked from repeating them."""
+        verdict, found = "pass", len(reused)
+        if found < self.N:
+            verdict, more, _ = self._exists_n(prop, timeout_s, n=self.N - found,
+                                              blocked=[self._blocking(w) for w in reused])
+            found += more
+        res = CheckResult(spec, i, verdict, 0.0, solutions=found)
+        if verdict != "fail":
+            res.detail = f"{found} distinct solutions" + (f" ({len(reused)} of them {reused_are})" if reused else "")
+        return res
+
     def _mask_liveness(self, i, timeout_s):
         """exists N distinct: a mask-obeying trajectory on which subtask i is ticked at some step t
         (before the goal) and psi_i holds at t+1. On failure, why: never ticked (an earlier subtask
@@ -553,15 +560,11 @@ class Checker:
         # count first: in the usual case they are all N solutions and no further query runs
         _, _, witnesses = self._order_solutions(timeout_s / 2)
         reused = [w for w in witnesses if z3.is_true(w.eval(done, model_completion=True))][: self.N]
-        verdict, found = "pass", len(reused)
-        if found < self.N:
-            verdict, more, _ = self._exists_n(z3.And(self.masked() + [done]), left(), n=self.N - found,
-                                              blocked=[self._blocking(w) for w in reused])
-            found += more
-        res = CheckResult("mask_liveness", i, verdict, 0.0, solutions=found)
-        if verdict != "fail":
-            res.detail = f"{found} distinct solutions" + (f" ({len(reused)} of them witnesses of subtask_order)" if reused else "")
+        res = self._top_up(reused, z3.And(self.masked() + [done]), left(), "mask_liveness", i,
+                           "witnesses of subtask_order")
+        if res.verdict != "fail":
             return res
+        found = res.solutions
         st, names = self.subtasks[i], self.m.space.actions
         nav = ", ".join(names[a] for a in st.navigate_mask)
         act = ", ".join(names[a] for a in st.interact_mask)
