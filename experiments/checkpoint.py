@@ -3,6 +3,8 @@
 Layout inside a run folder:
     checkpoints/<updates done>/state/    orbax StandardCheckpointer of the runner-state leaves
     checkpoints/<updates done>/metrics.npz   per-update metrics of every run, updates [0, done)
+    checkpoints/<updates done>/timings.json  compile, training and wall seconds spent so far,
+                                             summed over the commands that made it (resumes)
 The pytree structure is rebuilt from the run's config (same code, same config), so only leaves
 are stored: restoring needs no pickled Python objects.
 """
@@ -10,6 +12,8 @@ are stored: restoring needs no pickled Python objects.
 from __future__ import annotations
 
 from pathlib import Path
+
+import json
 
 import jax
 import numpy as np
@@ -25,15 +29,24 @@ def _leaves_dict(tree) -> dict:
             for i, x in enumerate(leaves) if np.size(x) > 0}
 
 
-def save(run_dir: Path, updates_done: int, runner_state, metrics: dict[str, np.ndarray]) -> Path:
+def save(run_dir: Path, updates_done: int, runner_state, metrics: dict[str, np.ndarray],
+         timings: dict | None = None) -> Path:
     step_dir = Path(run_dir).absolute() / "checkpoints" / f"{updates_done:08d}"
     step_dir.mkdir(parents=True, exist_ok=True)
     ckpt = ocp.StandardCheckpointer()
     ckpt.save(step_dir / "state", _leaves_dict(runner_state), force=True)
     ckpt.wait_until_finished()
     if jax.process_index() == 0:
+        if timings is not None:  # before metrics.npz: a checkpoint counts as written once that exists
+            (step_dir / "timings.json").write_text(json.dumps(timings))
         np.savez(step_dir / "metrics.npz", **metrics)
     return step_dir
+
+
+def saved_timings(step_dir: Path) -> dict | None:
+    """The timings.json of a checkpoint; None for checkpoints written before it existed."""
+    f = Path(step_dir) / "timings.json"
+    return json.loads(f.read_text()) if f.exists() else None
 
 
 def latest(run_dir: Path) -> tuple[int, Path] | None:

@@ -258,9 +258,13 @@ def git_provenance(path: Path) -> tuple[str, str]:
 
 
 def program_columns(summary: dict) -> dict:
-    """Size and times of the program the run trained in (summary.json; shared by its runs)."""
-    return {"runs_in_program": summary.get("num_runs"), "compile_s": summary.get("compile_s"),
-            "train_s": summary.get("train_s"), "wall_s": summary.get("wall_s"),
+    """Size and times of the program the run trained in (summary.json; shared by its runs). A run
+    resumed from checkpoints that kept no timings knows only its last commands' seconds: its
+    compile_s, train_s and wall_s stay empty rather than undercount (env_steps_per_s, a rate of
+    the steps those commands trained, stays)."""
+    complete = summary.get("timings_complete", True)
+    return {"runs_in_program": summary.get("num_runs"),
+            **{k: summary.get(k) if complete else None for k in ("compile_s", "train_s", "wall_s")},
             "env_steps_per_s": summary.get("env_steps_per_s")}
 
 

@@ -145,8 +145,12 @@ def main(argv: list[str] | None = None) -> Path:
             ahead[first_n] = pool.submit(lambda: study.run_fn(first_n).lower(abstract, study.params).compile())
         ahead["eval"] = pool.submit(lambda: eval_fn.lower(abstract.params, eval_keys, study.params).compile())
         pool.shutdown(wait=False)
+    # time spent by earlier commands of this run (resumes): the summary reports the whole run
+    before = {"compile_s": 0.0, "train_s": 0.0, "steps_trained": 0, "wall_s": 0.0, "commands": 0, "complete": True}
     if found:
         step_dir = found[1]
+        saved = checkpoint.saved_timings(step_dir)
+        before = saved if saved is not None else {**before, "complete": False}
         rs, metrics = checkpoint.restore(step_dir, abstract)
         rs = study.place(rs)
         print(f"resumed from {step_dir} ({done} updates done)", file=sys.stderr)
@@ -155,6 +159,13 @@ def main(argv: list[str] | None = None) -> Path:
 
     compiled: dict[int, object] = {}
     compile_s, train_s, steps_trained = 0.0, 0.0, 0  # compile_s: time spent waiting for compiles
+
+    def run_timings() -> dict:
+        return {"compile_s": before["compile_s"] + compile_s, "train_s": before["train_s"] + train_s,
+                "steps_trained": before["steps_trained"] + steps_trained,
+                "wall_s": before["wall_s"] + time.perf_counter() - t_start,
+                "commands": before["commands"] + 1, "complete": before["complete"]}
+
     bar = _progress(nu * spu, done * spu, cfg["progress"])
     from experiments.loggers import make_logger
 
@@ -173,7 +184,7 @@ def main(argv: list[str] | None = None) -> Path:
         steps_trained += n * spu * study.num_runs
         metrics = m if metrics is None else {k: np.concatenate([metrics[k], m[k]], axis=1) for k in m}
         done += n
-        checkpoint.save(run_dir, done, rs, metrics)
+        checkpoint.save(run_dir, done, rs, metrics, run_timings())
         if primary:  # the curve so far, readable while the run goes on
             outputs.write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
         if logger is not None:  # TensorBoard / W&B scalars of this chunk, host side
@@ -194,8 +205,7 @@ def main(argv: list[str] | None = None) -> Path:
     eval_s = time.perf_counter() - t0
     if not primary:
         return run_dir
-    timings = {"device": device, "placement": placement, "compile_s": compile_s, "train_s": train_s,
-               "steps_trained": steps_trained, "eval_s": eval_s, "wall_s": time.perf_counter() - t_start}
+    timings = {"device": device, "placement": placement, "eval_s": eval_s, **run_timings()}
     summary = outputs.write_run_outputs(run_dir, cfg, study, metrics, ev, timings)
 
     print(json.dumps(summary, indent=2))

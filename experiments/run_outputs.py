@@ -76,7 +76,9 @@ def final_eval(ev: dict, labels, ablations, episodes: int, greedy: bool) -> dict
 
 def write_run_outputs(run_dir: Path, cfg: dict, study, metrics: dict, ev: dict, timings: dict) -> dict:
     """Write metrics.csv, final_eval.json, success.png and summary.json; return the summary.
-    `timings`: device, placement, compile_s, train_s, steps_trained, eval_s, wall_s."""
+    `timings`: device, placement, compile_s, train_s, steps_trained, eval_s, wall_s, commands
+    (how many experiments.run commands made the run: 1 + resumes) and complete (False when a
+    resume started from a checkpoint without timings, so the earlier commands' time is missing)."""
     pcfg, labels = study.ppo_cfg, study.run_labels()
     write_metrics_csv(run_dir / "metrics.csv", labels, metrics, pcfg.window)
     final = final_eval(ev, labels, study.ablations, cfg["eval_episodes"], bool(cfg["eval_greedy"]))
@@ -97,11 +99,12 @@ def write_run_outputs(run_dir: Path, cfg: dict, study, metrics: dict, ev: dict, 
                "train_s": round(train_s, 2),
                "env_steps_per_s": round(timings["steps_trained"] / train_s, 1) if train_s else None,
                "eval_s": round(timings["eval_s"], 2), "wall_s": round(timings["wall_s"], 2),
+               "commands": timings.get("commands", 1), "timings_complete": timings.get("complete", True),
                "last_windows_success": last_success(metrics, labels, study.ablations),
                "final_eval_success": {a: v["mean"] for a, v in final["per_ablation"].items()},
                # first window where the seed-mean success rate (10-window pooled, >= num_envs ended
-               # episodes per pool) reaches 0.8; the wall time is the training time of this command
-               # scaled to that step (compile excluded)
+               # episodes per pool) reaches 0.8; the wall time is the run's training time (all its
+               # commands) scaled to that step (compile excluded)
                "reach_80pct": to_80}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -97,3 +97,35 @@ def test_output_files_name_the_prng_seed(tmp_path):
     summary = json.loads((run / "summary.json").read_text())
     reach = {a: None if v is None else v["env_steps"] for a, v in summary["reach_80pct"].items()}
     assert reach == first_reach(run / "metrics.csv", 0.8, smooth=10, min_episodes=run_num_envs(run))
+
+
+def test_summary_times_the_whole_run_across_resumes(tmp_path):
+    """A resumed run's summary.json counts the seconds and steps of every command that made it,
+    from the timings each checkpoint keeps; a resume from a checkpoint without them says so."""
+    import json
+
+    import yaml
+
+    from experiments.report import program_columns
+    from tests.training.toy_envs import corridor_spec
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(corridor_spec(7)))
+    full = main(TOY + [f"spec={spec}", "seeds=1", "total_steps=4096", "checkpoints=2",
+                       f"out={tmp_path}", "name=full"])
+    first = json.loads((full / "checkpoints" / "00000001" / "timings.json").read_text())
+    assert first["commands"] == 1 and first["steps_trained"] == 2048 and first["train_s"] > 0
+    part = tmp_path / "part"
+    shutil.copytree(full, part)
+    shutil.rmtree(part / "checkpoints" / "00000002")  # as if killed after the first chunk
+    summary = json.loads((main([f"resume={part}", "progress=false"]) / "summary.json").read_text())
+    assert summary["commands"] == 2 and summary["timings_complete"] is True
+    assert summary["train_s"] > round(first["train_s"], 2) and summary["wall_s"] > first["wall_s"]
+    assert summary["env_steps_per_s"] is not None
+
+    (part / "checkpoints" / "00000001" / "timings.json").unlink()  # a checkpoint of older code
+    shutil.rmtree(part / "checkpoints" / "00000002")
+    summary = json.loads((main([f"resume={part}", "progress=false"]) / "summary.json").read_text())
+    assert summary["commands"] == 1 and summary["timings_complete"] is False
+    columns = program_columns(summary)
+    assert columns["train_s"] is None and columns["wall_s"] is None and columns["compile_s"] is None
+    assert columns["env_steps_per_s"] == summary["env_steps_per_s"]
