@@ -33,7 +33,7 @@ Curves are thinned to at most MAX_CURVE_POINTS points per run by pooling consecu
 (episode and success counts summed, mean return weighted by ended episodes, entropy averaged).
 
 `docs=` rewrites, in each file, every block between `<!-- report:NAME -->` and
-`<!-- /report:NAME -->` with table NAME (headline, readme, variants, outcomes, per_seed).
+`<!-- /report:NAME -->` with table NAME (headline, ordering, readme, variants, outcomes, per_seed, fetch_update).
 
 Rounding everywhere: half away from zero at 2 decimals, on the exact decimal value
 (`rounded`); spreads are min-max over seeds.
@@ -592,6 +592,36 @@ def settings_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def fetch_update_table(rows: list[dict]) -> str:
+    """Markdown: the Fetch runs trained with the paper's update (minibatches of 64, 10 epochs),
+    per seed: the final evaluation, the env steps at which the seed's pooled training success
+    first reached 0.8 and the run's env steps/s, so that engines and batch shapes compare by
+    steps and by time to the same success."""
+    cells: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r["engine"] in ("c", "mjx") and (r["minibatch_size"], r["update_epochs"]) == ("64", "10"):
+            key = (TASK_SPACES.index(r["task_space"]), is_true(r["stochastic"]), setting_text(r),
+                   ABLATIONS.index(r["ablation"]))
+            cells.setdefault(key, []).append(r)
+    out = ["| task space | dynamics | setting | ablation | final: mean (min-max) | per-seed finals (seed) | "
+           "0.8 reached at (M steps) | env steps/s per run |", "|---|---|---|---|---|---|---|---|"]
+    for (ts, stochastic, setting, ab), cell in sorted(cells.items()):
+        cell = sorted(cell, key=lambda r: int(r["seed"]))
+        st = seed_stats(cell)
+        spread = f" ({rounded(st['min'])}-{rounded(st['max'])})" if st["n"] > 1 else ""
+        finals = ", ".join(f"{rounded(r['final_eval_success'])} ({r['seed']})" for r in cell)
+        reach = ", ".join(f"{int(r['first_reach_80pct_steps']) / 1e6:.2f}" if r["first_reach_80pct_steps"] else "-"
+                          for r in cell)
+        # a program of n runs steps them together: its rate per run is the program's rate / n
+        rates = sorted({round(float(r["env_steps_per_s"]) / max(1, int(r["runs_in_program"] or 1)))
+                        for r in cell if r["env_steps_per_s"]})
+        speed = f"{rates[0]:,}" if len(rates) == 1 else f"{rates[0]:,}-{rates[-1]:,}" if rates else ""
+        out.append(f"| {TASK_SPACE_NAMES[TASK_SPACES[ts]]} | {'stochastic' if stochastic else 'deterministic'} | "
+                   f"{setting} | {ABLATION_NAMES[ABLATIONS[ab]]} | {rounded(st['mean'])}{spread} | {finals} | "
+                   f"{reach} | {speed} |")
+    return "\n".join(out)
+
+
 def ablation_cell(cell: list[dict], column: str = "final_eval_success") -> str:
     s = seed_stats(cell, column)
     if not s["n"]:
@@ -693,7 +723,7 @@ def ordering_table(rows: list[dict]) -> str:
 
 
 TABLES = {"headline": headline_table, "ordering": ordering_table, "readme": readme_table, "variants": variants_table,
-          "outcomes": outcomes_table, "per_seed": settings_table}
+          "outcomes": outcomes_table, "per_seed": settings_table, "fetch_update": fetch_update_table}
 BLOCK = re.compile(r"(<!-- report:(\w+) -->\n)(.*?)(<!-- /report:\2 -->)", re.S)
 
 

@@ -1,0 +1,237 @@
+"""Many experiments.run commands at once, one process per CPU core, resumable.
+
+    python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [time_limit=<s>] [out=results]
+        [prune=none|latest] [status_every=60]
+
+For engines that run one program per core best (MuJoCo's C engine: each Fetch step calls the
+host), a machine of many cores trains many runs side by side this way. The jobs file has one run
+per line, `<name> [@accelerator] <experiments.run key=value ...>`; `#` starts a comment. Each run
+goes to `<out>/<name>`, its output to `<out>/logs/<name>.log`:
+- a run whose folder holds final_eval.json is finished and skipped;
+- a run with a checkpoint continues from it (`resume=`), so the same command after a time limit,
+  a lost machine or on another day picks up where each run stopped;
+- otherwise the run starts.
+CPU runs are pinned to one core each (`cores`: how many, or which) and made single-threaded
+(XLA's intra-op threads, OpenMP), so that runs do not compete; runs wait for a free core.
+`@accelerator` runs use JAX's default backend, are not pinned and do not take a core.
+At `time_limit` seconds every run still going gets SIGINT (its last checkpoint stays; SIGKILL 30 s
+later), and the command exits with status 3; 0 when every run finished, 1 when one failed.
+`prune=latest` keeps only each run's latest checkpoint and drops the checkpoints of finished runs
+(what is needed to resume, and no more to move between machines).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, run
+
+KEYS = ("jobs", "cores", "time_limit", "out", "prune", "status_every")
+USAGE = ("usage: python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [time_limit=<s>] [out=results] "
+         "[prune=none|latest] [status_every=60]")
+#: keys of experiments.run that this tool sets itself
+OWN_KEYS = ("name", "out", "resume", "progress")
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
+#: seconds between SIGINT and SIGKILL at the time limit
+GRACE_S = 30.0
+SINGLE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
+@dataclass
+class Job:
+    name: str
+    args: list[str]
+    accelerator: bool = False
+    line: int = 0
+    core: int | None = None
+    proc: subprocess.Popen | None = None
+    state: str = "waiting"  # waiting | running | finished | stopped | failed | done before
+    rc: int | None = None
+    started: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def read_jobs(path: Path) -> list[Job]:
+    """The jobs of a jobs file; a bad line is a UsageError naming the file and line."""
+    if not path.is_file():
+        raise UsageError(f"jobs={path}: no such file")
+    jobs, names = [], set()
+    for i, raw in enumerate(path.read_text().splitlines(), 1):
+        text = raw.split("#", 1)[0].strip()
+        if not text:
+            continue
+        try:
+            tokens = shlex.split(text)
+        except ValueError as e:
+            raise UsageError(f"{path}:{i}: {e}") from None
+        name, rest = tokens[0], tokens[1:]
+        if not NAME.match(name):
+            raise UsageError(f"{path}:{i}: run name {name!r}: letters, digits, '.', '_' and '-' only")
+        if name in names:
+            raise UsageError(f"{path}:{i}: run name {name!r} appears twice")
+        names.add(name)
+        accelerator = bool(rest) and rest[0] == "@accelerator"
+        if accelerator:
+            rest = rest[1:]
+        for tok in rest:
+            key = tok.split("=", 1)[0]
+            if "=" not in tok:
+                raise UsageError(f"{path}:{i}: {tok!r} is not key=value (or @accelerator right after the name)")
+            if key in OWN_KEYS:
+                raise UsageError(f"{path}:{i}: {key}= is set by experiments.parallel; leave it out")
+        jobs.append(Job(name, rest, accelerator, i))
+    if not jobs:
+        raise UsageError(f"jobs={path}: no runs in the file")
+    return jobs
+
+
+def parse_cores(text: str) -> list[int]:
+    """`all`, a count N (cores 0..N-1 of those this process may use) or a range A-B."""
+    allowed = sorted(os.sched_getaffinity(0))
+    if text == "all":
+        return allowed
+    m = re.fullmatch(r"(\d+)-(\d+)", text)
+    if m:
+        lo, hi = int(m.group(1)), int(m.group(2))
+        picked = [c for c in allowed if lo <= c <= hi]
+        if lo > hi or not picked:
+            raise UsageError(f"cores={text}: no usable core in that range; usable: {allowed[0]}-{allowed[-1]}")
+        return picked
+    n = parse_int("cores", text, minimum=1)
+    if n > len(allowed):
+        raise UsageError(f"cores={n}: only {len(allowed)} usable cores here")
+    return allowed[:n]
+
+
+def latest_checkpoint(run_dir: Path) -> int | None:
+    done = [int(p.name) for p in (run_dir / "checkpoints").glob("[0-9]*") if (p / "metrics.npz").exists()]
+    return max(done) if done else None
+
+
+def command_for(job: Job, out: Path) -> list[str]:
+    run_dir = out / job.name
+    if latest_checkpoint(run_dir) is not None:
+        args = [f"resume={run_dir}"]
+    else:
+        args = [*job.args, f"out={out}", f"name={job.name}"]
+    return [sys.executable, "-m", "experiments.run", *args, "progress=false"]
+
+
+def start(job: Job, out: Path, core: int | None) -> None:
+    env = dict(os.environ)
+    if not job.accelerator:
+        env.update(JAX_PLATFORMS="cpu", OMP_NUM_THREADS="1",
+                   XLA_FLAGS=(env.get("XLA_FLAGS", "") + " " + SINGLE_THREAD).strip())
+    log = open(out / "logs" / f"{job.name}.log", "a")
+    pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
+    job.extra["resumed"] = latest_checkpoint(out / job.name)
+    job.proc = subprocess.Popen(command_for(job, out), stdout=log, stderr=subprocess.STDOUT, env=env,
+                                preexec_fn=pin, cwd=os.getcwd())
+    log.close()
+    job.core, job.state, job.started = core, "running", time.monotonic()
+
+
+def prune(run_dir: Path) -> None:
+    ckpts = run_dir / "checkpoints"
+    if not ckpts.is_dir():
+        return
+    if (run_dir / "final_eval.json").exists():
+        shutil.rmtree(ckpts)
+        return
+    keep = latest_checkpoint(run_dir)
+    for p in ckpts.iterdir():
+        if keep is None or p.name != f"{keep:08d}":
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def status_line(jobs: list[Job], out: Path, t0: float) -> str:
+    counts: dict[str, int] = {}
+    for j in jobs:
+        counts[j.state] = counts.get(j.state, 0) + 1
+    going = [f"{j.name}@{latest_checkpoint(out / j.name) or 0}" for j in jobs if j.state == "running"]
+    head = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
+    return f"[{time.monotonic() - t0:7.0f} s] {head}" + (f"; updates done: {' '.join(going)}" if going else "")
+
+
+def main(argv=None) -> int:
+    args = key_values(argv, KEYS, required=("jobs",), usage=USAGE)
+    jobs = read_jobs(Path(args["jobs"]))
+    cores = parse_cores(args.get("cores", "all"))
+    limit = parse_float("time_limit", args["time_limit"]) if "time_limit" in args else None
+    if limit is not None and not limit > 0:  # also rejects nan
+        raise UsageError(f"time_limit={args['time_limit']}: a number of seconds > 0")
+    every = parse_float("status_every", args.get("status_every", "60"))
+    if not every > 0:
+        raise UsageError(f"status_every={args['status_every']}: a number of seconds > 0")
+    pruning = parse_choice("prune", args.get("prune", "none"), ("none", "latest"))
+    out = Path(args.get("out", "results"))
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+
+    for j in jobs:
+        if (out / j.name / "final_eval.json").exists():
+            j.state = "done before"
+    free = list(cores)
+    t0 = last_status = time.monotonic()
+    stopping_since = None
+    print(f"{len(jobs)} runs, {len(cores)} cores, out {out}", flush=True)
+    while True:
+        for j in jobs:
+            if j.state == "running" and j.proc.poll() is not None:
+                j.rc = j.proc.returncode
+                finished = (out / j.name / "final_eval.json").exists()
+                j.state = "finished" if finished and j.rc == 0 else "stopped" if stopping_since else "failed"
+                if j.core is not None:
+                    free.append(j.core)
+        if stopping_since is None:
+            for j in jobs:
+                if j.state != "waiting":
+                    continue
+                if j.accelerator:
+                    start(j, out, None)
+                elif free:
+                    start(j, out, free.pop(0))
+        if not any(j.state == "running" for j in jobs) and (stopping_since or not any(
+                j.state == "waiting" for j in jobs)):
+            break
+        now = time.monotonic()
+        if limit is not None and stopping_since is None and now - t0 >= limit:
+            stopping_since = now
+            for j in jobs:
+                if j.state == "running":
+                    j.proc.send_signal(signal.SIGINT)
+        if stopping_since is not None and now - stopping_since >= GRACE_S:
+            for j in jobs:
+                if j.state == "running":
+                    j.proc.kill()
+        if now - last_status >= every:
+            print(status_line(jobs, out, t0), flush=True)
+            last_status = now
+        time.sleep(0.2)
+
+    for j in jobs:
+        if j.state == "waiting":
+            j.state = "stopped"
+        if pruning == "latest":
+            prune(out / j.name)
+    print(f"{'run':48s} {'state':12s} rc  updates done", flush=True)
+    for j in jobs:
+        ck = latest_checkpoint(out / j.name)
+        done = "all" if j.state in ("finished", "done before") else ("none" if ck is None else str(ck))
+        print(f"{j.name:48s} {j.state:12s} {'' if j.rc is None else j.rc:<3} {done}  "
+              f"(log {out / 'logs' / (j.name + '.log')})", flush=True)
+    if any(j.state == "failed" for j in jobs):
+        return 1
+    return 3 if any(j.state == "stopped" for j in jobs) else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(run(main, doc=__doc__))

@@ -1,0 +1,108 @@
+"""experiments.parallel: runs side by side on pinned cores, skipped when finished, resumed from
+their checkpoints, stopped at a time limit; bad jobs files are one-line usage errors."""
+
+import json
+import os
+
+import pytest
+import yaml
+
+from experiments.parallel import main, parse_cores, read_jobs
+from mrbt_jax.cli import UsageError
+from tests.training.toy_envs import corridor_spec
+
+TOY = "env=tests.training.toy_envs:KeyCorridor eval_episodes=8 seeds=1 checkpoints=2"
+
+
+def _jobs(tmp_path, lines):
+    f = tmp_path / "jobs.txt"
+    f.write_text("\n".join(lines) + "\n")
+    return f
+
+
+@pytest.mark.slow
+def test_runs_finish_then_are_skipped_and_a_stopped_run_resumes(tmp_path, capsys):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(corridor_spec(7)))
+    out = tmp_path / "res"
+    jobs = _jobs(tmp_path, ["# two toy runs, one core each",
+                            f"a {TOY} spec={spec} total_steps=4096 seed=0",
+                            f"b {TOY} spec={spec} total_steps=4096 seed=1  # trailing comment"])
+    cores = "1" if len(os.sched_getaffinity(0)) < 2 else "2"
+    assert main([f"jobs={jobs}", f"out={out}", f"cores={cores}", "prune=latest"]) == 0
+    for name, seed in (("a", 0), ("b", 1)):
+        final = json.loads((out / name / "final_eval.json").read_text())
+        assert final["per_run"][0]["seed"] == seed
+        assert not (out / name / "checkpoints").exists()  # pruned: finished runs need none
+        assert "run folder" in (out / "logs" / f"{name}.log").read_text()
+    before = (out / "a" / "final_eval.json").stat().st_mtime_ns
+    capsys.readouterr()
+    assert main([f"jobs={jobs}", f"out={out}", f"cores={cores}"]) == 0
+    assert "done before" in capsys.readouterr().out
+    assert (out / "a" / "final_eval.json").stat().st_mtime_ns == before
+
+    # a run stopped by the time limit before its first checkpoint: status 3, then it starts anew
+    slow = _jobs(tmp_path, [f"c {TOY} spec={spec} total_steps=4096"])
+    assert main([f"jobs={slow}", f"out={out}", "cores=1", "time_limit=0.5"]) == 3
+    assert "stopped" in capsys.readouterr().out
+    assert main([f"jobs={slow}", f"out={out}", "cores=1"]) == 0
+    assert (out / "c" / "final_eval.json").exists()
+
+    # a run with a checkpoint and no final evaluation resumes from it
+    (out / "c" / "final_eval.json").unlink()
+    assert main([f"jobs={slow}", f"out={out}", "cores=1"]) == 0
+    assert "resumed from" in (out / "logs" / "c.log").read_text()
+
+
+def test_finished_runs_are_skipped_and_the_time_limit_stops_the_rest(tmp_path, capsys):
+    out = tmp_path / "res"
+    (out / "done").mkdir(parents=True)
+    (out / "done" / "final_eval.json").write_text("{}")
+    jobs = _jobs(tmp_path, ["done config=lockedroom", f"slow {TOY} total_steps=4096"])
+    assert main([f"jobs={jobs}", f"out={out}", "cores=1", "time_limit=0.5"]) == 3
+    table = capsys.readouterr().out
+    assert "done before" in table and "stopped" in table
+    assert not (out / "slow" / "final_eval.json").exists()
+
+
+def test_a_failing_run_is_status_1(tmp_path):
+    jobs = _jobs(tmp_path, ["bad env=no_such_env total_steps=4096"])
+    assert main([f"jobs={jobs}", f"out={tmp_path / 'res'}", "cores=1"]) == 1
+    assert "error:" in (tmp_path / "res" / "logs" / "bad.log").read_text()
+
+
+@pytest.mark.parametrize("lines, message", [
+    ([], "no runs in the file"),
+    (["a config=lockedroom", "a config=doorkey"], r"jobs.txt:2: run name 'a' appears twice"),
+    (["a/b config=lockedroom"], "letters, digits"),
+    (["a config=lockedroom name=x"], r"jobs.txt:1: name= is set by experiments.parallel"),
+    (["a config=lockedroom resume=results/x"], "resume= is set by"),
+    (["a lockedroom"], r"'lockedroom' is not key=value"),
+    (["a config='lockedroom"], "jobs.txt:1: No closing quotation"),
+])
+def test_bad_jobs_files(tmp_path, lines, message):
+    with pytest.raises(UsageError, match=message):
+        read_jobs(_jobs(tmp_path, lines))
+
+
+def test_bad_arguments(tmp_path):
+    jobs = _jobs(tmp_path, ["a config=lockedroom"])
+    with pytest.raises(UsageError, match="no such file"):
+        main([f"jobs={tmp_path / 'missing.txt'}"])
+    for arg, message in (("time_limit=nan", "time_limit=nan: a number of seconds > 0"),
+                         ("time_limit=-1", "time_limit=-1"), ("prune=all", "prune"),
+                         ("cores=0", "cores"), ("cores=100000", "usable cores"),
+                         ("status_every=0", "status_every"), ("colors=2", "unknown key")):
+        with pytest.raises(UsageError, match=message):
+            main([f"jobs={jobs}", arg, f"out={tmp_path / 'res'}"])
+    allowed = sorted(os.sched_getaffinity(0))
+    assert parse_cores("all") == allowed and parse_cores("1") == allowed[:1]
+    assert parse_cores(f"{allowed[0]}-{allowed[0]}") == [allowed[0]]
+    with pytest.raises(UsageError, match="no usable core"):
+        parse_cores("100000-100001")
+
+
+def test_accelerator_marker_is_parsed(tmp_path):
+    jobs = read_jobs(_jobs(tmp_path, ["g @accelerator config=pickandplace seeds=4", "c config=lockedroom"]))
+    assert [(j.name, j.accelerator, j.args) for j in jobs] == [
+        ("g", True, ["config=pickandplace", "seeds=4"]), ("c", False, ["config=lockedroom"])]
