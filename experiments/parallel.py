@@ -1,7 +1,7 @@
 """Many experiments.run commands at once, one process per CPU core, resumable.
 
     python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [time_limit=<s>] [out=results]
-        [prune=none|latest] [status_every=60]
+        [prune=none|latest] [accelerator_runs=1] [status_every=60]
 
 For engines that run one program per core best (MuJoCo's C engine: each Fetch step calls the
 host), a machine of many cores trains many runs side by side this way. The jobs file has one run
@@ -13,7 +13,8 @@ goes to `<out>/<name>`, its output to `<out>/logs/<name>.log`:
 - otherwise the run starts.
 CPU runs are pinned to one core each (`cores`: how many, or which) and made single-threaded
 (XLA's intra-op threads, OpenMP), so that runs do not compete; runs wait for a free core.
-`@accelerator` runs use JAX's default backend, are not pinned and do not take a core.
+`@accelerator` runs use JAX's default backend, are not pinned and do not take a core; at most
+`accelerator_runs` of them go at once (one program fills a GPU; more only share it).
 At `time_limit` seconds every run still going gets SIGINT (its last checkpoint stays; SIGKILL 30 s
 later), and the command exits with status 3; 0 when every run finished, 1 when one failed.
 `prune=latest` keeps only each run's latest checkpoint and drops the checkpoints of finished runs
@@ -35,9 +36,9 @@ from pathlib import Path
 
 from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, run
 
-KEYS = ("jobs", "cores", "time_limit", "out", "prune", "status_every")
+KEYS = ("jobs", "cores", "time_limit", "out", "prune", "accelerator_runs", "status_every")
 USAGE = ("usage: python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [time_limit=<s>] [out=results] "
-         "[prune=none|latest] [status_every=60]")
+         "[prune=none|latest] [accelerator_runs=1] [status_every=60]")
 #: keys of experiments.run that this tool sets itself
 OWN_KEYS = ("name", "out", "resume", "progress")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
@@ -140,6 +141,21 @@ def start(job: Job, out: Path, core: int | None) -> None:
     job.core, job.state, job.started = core, "running", time.monotonic()
 
 
+def to_start(jobs: list[Job], free: list[int], slots: int) -> list[tuple[Job, int | None]]:
+    """The waiting jobs that start now, in file order, with their cores (taken from `free`):
+    CPU jobs while cores are free, accelerator jobs while fewer than `slots` of them run."""
+    picked, accel = [], sum(j.accelerator and j.state == "running" for j in jobs)
+    for j in jobs:
+        if j.state != "waiting":
+            continue
+        if j.accelerator and accel < slots:
+            picked.append((j, None))
+            accel += 1
+        elif not j.accelerator and free:
+            picked.append((j, free.pop(0)))
+    return picked
+
+
 def prune(run_dir: Path) -> None:
     ckpts = run_dir / "checkpoints"
     if not ckpts.is_dir():
@@ -173,6 +189,7 @@ def main(argv=None) -> int:
     if not every > 0:
         raise UsageError(f"status_every={args['status_every']}: a number of seconds > 0")
     pruning = parse_choice("prune", args.get("prune", "none"), ("none", "latest"))
+    slots = parse_int("accelerator_runs", args.get("accelerator_runs", "1"), minimum=1)
     out = Path(args.get("out", "results"))
     (out / "logs").mkdir(parents=True, exist_ok=True)
 
@@ -192,13 +209,8 @@ def main(argv=None) -> int:
                 if j.core is not None:
                     free.append(j.core)
         if stopping_since is None:
-            for j in jobs:
-                if j.state != "waiting":
-                    continue
-                if j.accelerator:
-                    start(j, out, None)
-                elif free:
-                    start(j, out, free.pop(0))
+            for j, core in to_start(jobs, free, slots):
+                start(j, out, core)
         if not any(j.state == "running" for j in jobs) and (stopping_since or not any(
                 j.state == "waiting" for j in jobs)):
             break

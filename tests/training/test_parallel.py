@@ -7,7 +7,7 @@ import os
 import pytest
 import yaml
 
-from experiments.parallel import main, parse_cores, read_jobs
+from experiments.parallel import Job, main, parse_cores, read_jobs, to_start
 from mrbt_jax.cli import UsageError
 from tests.training.toy_envs import corridor_spec
 
@@ -92,7 +92,8 @@ def test_bad_arguments(tmp_path):
     for arg, message in (("time_limit=nan", "time_limit=nan: a number of seconds > 0"),
                          ("time_limit=-1", "time_limit=-1"), ("prune=all", "prune"),
                          ("cores=0", "cores"), ("cores=100000", "usable cores"),
-                         ("status_every=0", "status_every"), ("colors=2", "unknown key")):
+                         ("status_every=0", "status_every"), ("colors=2", "unknown key"),
+                         ("accelerator_runs=0", "accelerator_runs")):
         with pytest.raises(UsageError, match=message):
             main([f"jobs={jobs}", arg, f"out={tmp_path / 'res'}"])
     allowed = sorted(os.sched_getaffinity(0))
@@ -106,3 +107,15 @@ def test_accelerator_marker_is_parsed(tmp_path):
     jobs = read_jobs(_jobs(tmp_path, ["g @accelerator config=pickandplace seeds=4", "c config=lockedroom"]))
     assert [(j.name, j.accelerator, j.args) for j in jobs] == [
         ("g", True, ["config=pickandplace", "seeds=4"]), ("c", False, ["config=lockedroom"])]
+
+
+def test_scheduling_fills_free_cores_and_accelerator_slots_in_file_order():
+    jobs = [Job("g1", [], True), Job("c1", []), Job("g2", [], True), Job("c2", []), Job("c3", [])]
+    free = [4, 7]
+    started = [(j.name, core) for j, core in to_start(jobs, free, slots=1)]
+    assert started == [("g1", None), ("c1", 4), ("c2", 7)] and free == []
+    for j in jobs[:2] + jobs[3:4]:
+        j.state = "running"
+    assert to_start(jobs, [], slots=1) == []  # g2 waits for g1's slot, c3 for a core
+    jobs[0].state = "finished"
+    assert [(j.name, c) for j, c in to_start(jobs, [4], slots=1)] == [("g2", None), ("c3", 4)]
