@@ -5,10 +5,13 @@
     python -m verify.run spec=path/to/spec.yaml [horizon=25 n_distinct=10 timeout_s=60
                          inconclusive=accept|reject distinct=initial|trajectory induction=true
                          symmetry=auto|off seed=0 only=completion_correctness:0,maximal_reward
-                         out=results/verify/<name>.json]
+                         out=results/verify/<name>.json pictures=false]
 
 Prints one line per check as it finishes (progress), then the table (spec, subtask, verdict,
-seconds). Exit status: 0 verified (or inconclusive=accept and no check failed: the report then says
+seconds). pictures=true draws each counterexample as a PNG strip and a GIF next to the report
+(<out stem>.<spec>[.<subtask>].png/.gif; verify/pictures.py).
+
+Exit status: 0 verified (or inconclusive=accept and no check failed: the report then says
 "not verified (inconclusive accepted)"), 1 a check failed, 2 usage or input error, 3 inconclusive
 (under the default inconclusive=reject).
 """
@@ -23,7 +26,7 @@ from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_float, parse_
 from mrbt_jax.spec_files import spec_for_name
 from verify.api import VerifyConfig, verify_spec
 
-OWN_KEYS = ("config", "spec", "out", "only")
+OWN_KEYS = ("config", "spec", "out", "only", "pictures")
 
 
 def valid_keys() -> list[str]:
@@ -99,6 +102,7 @@ def exit_code(argv: list[str] | None = None) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     config = config_from(args)  # unknown keys and bad values first
+    pictures = parse_bool("pictures", args.get("pictures", "false"))
     if ("spec" in args) == ("config" in args):
         raise UsageError("give exactly one of config=<task space or experiment config> or spec=<file>")
     if "spec" in args:
@@ -140,6 +144,14 @@ def main(argv: list[str] | None = None) -> int:
             print(r.debug_prompt)
     out = Path(args.get("out") or Path("results") / "verify" / f"{path.stem}.json")
     out.parent.mkdir(parents=True, exist_ok=True)
+    if pictures:
+        from verify.pictures import report_pictures
+
+        drawn = report_pictures(report, out.with_suffix(""))
+        for p in drawn:
+            print(f"pictures ({p['renderer']}, {p['frames']} frames): {p['png']} {p['gif']}")
+        if not drawn:
+            print("pictures: no counterexample to draw")
     out.write_text(report.to_json())
     print(f"\nreport written to {out}")
     if report.status == "failed":

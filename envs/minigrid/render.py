@@ -181,6 +181,13 @@ def render_rgb(state, tile_size: int = 16, highlight: bool = True) -> np.ndarray
     return _compose(np, s.grid, s.agent_pos, int(s.agent_dir), tiles, agent, hl)
 
 
+def render_grid(grid, agent_pos, agent_dir: int, tile_size: int = 16) -> np.ndarray:
+    """uint8[H * tile, W * tile, 3] of a bare grid (uint8[H, W, 5]) and agent pose, for frames that
+    come from elsewhere than an EnvState (the verifier's decoded counterexamples)."""
+    tiles, agent = tile_atlas(tile_size)
+    return _compose(np, np.asarray(grid, np.uint8), np.asarray(agent_pos), int(agent_dir), tiles, agent, None)
+
+
 def render_rgb_jax(state, tile_size: int = 16, highlight: bool = True):
     """The same frame as render_rgb, as a jittable / vmappable function of the state."""
     tiles, agent = tile_atlas(tile_size)
