@@ -44,9 +44,34 @@ class LLMRequestError(LLMError):
     """The server refused the request (4xx other than 408/429): retrying would not help."""
 
 
+def image_part(path) -> dict:
+    """An OpenAI-compatible content part carrying a PNG file inline, as a base64 data URL (a local
+    server cannot fetch our files, and the request key then covers the image bytes)."""
+    import base64
+    import pathlib
+
+    data = base64.b64encode(pathlib.Path(path).read_bytes()).decode("ascii")
+    return {"type": "image_url", "image_url": {"url": f"data:image/png;base64,{data}"}}
+
+
+def with_images(text: str, images=()) -> str | tuple[dict, ...]:
+    """A message's content: the text alone, or a content list of the text and one part per image."""
+    if not images:
+        return text
+    return ({"type": "text", "text": text}, *(image_part(p) for p in images))
+
+
+def content_text(content) -> str:
+    """The text of a message's content, whether a string or a content list."""
+    if isinstance(content, str):
+        return content
+    return "\n".join(part.get("text", "") for part in content if part.get("type") == "text")
+
+
 @dataclasses.dataclass(frozen=True)
 class ChatRequest:
-    messages: tuple[tuple[str, str], ...]  # (role, content)
+    # (role, content): content is a string, or a tuple of content parts (text and image_url dicts)
+    messages: tuple[tuple[str, str | tuple[dict, ...]], ...]
     temperature: float | None = 0.0
     seed: int | None = 0
     max_tokens: int | None = None
@@ -54,7 +79,7 @@ class ChatRequest:
 
     def to_json(self) -> dict:
         return {
-            "messages": [{"role": r, "content": c} for r, c in self.messages],
+            "messages": [{"role": r, "content": c if isinstance(c, str) else list(c)} for r, c in self.messages],
             "temperature": self.temperature,
             "seed": self.seed,
             "max_tokens": self.max_tokens,
@@ -64,7 +89,8 @@ class ChatRequest:
     @classmethod
     def from_json(cls, d: dict) -> "ChatRequest":
         return cls(
-            messages=tuple((m["role"], m["content"]) for m in d["messages"]),
+            messages=tuple((m["role"], m["content"] if isinstance(m["content"], str) else tuple(m["content"]))
+                           for m in d["messages"]),
             temperature=d.get("temperature"),
             seed=d.get("seed"),
             max_tokens=d.get("max_tokens"),
@@ -80,7 +106,7 @@ class ChatRequest:
     def last_user_message(self) -> str:
         for role, content in reversed(self.messages):
             if role == "user":
-                return content
+                return content_text(content)
         return ""
 
 
@@ -183,7 +209,7 @@ class OpenAIChatClient:
 
     def _call(self, request: ChatRequest) -> ChatReply:
         o = self._openai
-        kwargs = dict(model=self.model, messages=[{"role": r, "content": c} for r, c in request.messages])
+        kwargs = dict(model=self.model, messages=request.to_json()["messages"])
         if request.temperature is not None:
             kwargs["temperature"] = request.temperature
         if request.seed is not None:

@@ -37,6 +37,9 @@ SCHEMA: dict[str, tuple] = {
     "llm.transcript": (None, _OPT_STR),
     # the server plays replies written by people (tests, demos): the spec is then hand-written
     "llm.scripted": (False, (bool,)),
+    # attach counterexample pictures (PNG, base64 data URLs) to debug prompts: for multimodal models
+    "llm.images": (False, (bool,)),
+    "llm.max_images": (4, (int,)),
     "pipeline.prompt_version": ("v1", (str,)),
     "pipeline.max_subtasks": (8, (int,)),
     "pipeline.max_corrections": (3, (int,)),

@@ -51,7 +51,8 @@ def build(cfg: dict):
             completion_checks=tuple(cfg["pipeline.completion_checks"]),
             proximity_checks=tuple(cfg["pipeline.proximity_checks"]), final_check=cfg["pipeline.final_check"],
             temperature=cfg["pipeline.temperature"], seed=cfg["pipeline.seed"],
-            max_tokens=cfg["pipeline.max_tokens"], json_mode=cfg["pipeline.json_mode"])
+            max_tokens=cfg["pipeline.max_tokens"], json_mode=cfg["pipeline.json_mode"],
+            images=cfg["llm.images"], max_images=cfg["llm.max_images"])
     except ValueError as e:
         raise ConfigError(str(e)) from None
     out = pathlib.Path(cfg["out"] or f"results/llm/{space.name}")
@@ -81,7 +82,8 @@ def build(cfg: dict):
             verifier = Z3Verifier(cfg["verify.horizon"], cfg["verify.n_distinct"], float(cfg["verify.timeout_s"]),
                                   cfg["verify.inconclusive"], progress=lambda m: _progress("verify", m),
                                   distinct=cfg["verify.distinct"], induction=cfg["verify.induction"],
-                                  symmetry=cfg["verify.symmetry"], seed=cfg["verify.seed"])
+                                  symmetry=cfg["verify.symmetry"], seed=cfg["verify.seed"],
+                                  images_dir=str(out / "pictures") if cfg["llm.images"] else None)
         except ValueError as e:
             raise ConfigError(f"verify settings: {e}") from None
         except ImportError as e:

@@ -18,9 +18,9 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
-from llm.client import ChatClient, ChatRequest, LLMError
+from llm.client import ChatClient, ChatRequest, LLMError, with_images
 from llm.prompts import PromptSet
 from llm.replies import ReplyError, parse_formula_reply, parse_masks, parse_subtasks
 from llm.verifier import COMPLETION_SPECS, PROXIMITY_SPECS, Check, Verification, Verifier
@@ -45,6 +45,9 @@ class LoopSettings:
     seed: int | None = 0
     max_tokens: int | None = None
     json_mode: bool = False
+    #: attach the failed checks' counterexample pictures to debug requests (multimodal models only)
+    images: bool = False
+    max_images: int = 4  # per request: each is a few hundred kB of base64
 
     def __post_init__(self):
         if not 1 <= self.max_subtasks <= MAX_SUBTASKS:
@@ -53,6 +56,8 @@ class LoopSettings:
             raise ValueError(f"pipeline.max_corrections must be >= 0, got {self.max_corrections}")
         if self.max_rounds < 1:
             raise ValueError(f"pipeline.max_rounds must be >= 1, got {self.max_rounds}")
+        if self.max_images < 1:
+            raise ValueError(f"llm.max_images must be >= 1, got {self.max_images}")
         for name, allowed in (("completion_checks", COMPLETION_SPECS), ("proximity_checks", PROXIMITY_SPECS)):
             bad = [c for c in getattr(self, name) if c not in allowed]
             if bad:
@@ -146,7 +151,7 @@ class Pipeline:
                  progress: Callable[[str, str], None] | None = None):
         self.space, self.client, self.verifier, self.prompts, self.settings = space, client, verifier, prompts, settings
         self.progress = progress or (lambda stage, msg: None)
-        self.messages: list[tuple[str, str]] = []
+        self.messages: list[tuple[str, str | tuple[dict, ...]]] = []
         self.subtasks: list[SubtaskDraft] = []
         self.events: list[dict] = []
         self.models: list[str] = []
@@ -208,10 +213,11 @@ class Pipeline:
         d = self.subtasks[i]
         stage = f"subtask {i + 1}/{len(self.subtasks)} {field}"
         rejected: dict[str, Verification] = {}  # formula -> its failed verification
+        request_images: tuple[str, ...] = ()
         for round_ in range(1, self.settings.max_rounds + 1):
             self.progress(stage, f"asking for the formula (round {round_})")
             formula = self._ask(field, request_text, lambda text, fr: parse_formula_reply(
-                text, field, self.space, self.settings.require_task_vars, fr))
+                text, field, self.space, self.settings.require_task_vars, fr), request_images)
             setattr(d, field, formula)
             self.progress(stage, f"proposed: {formula}")
             if self.verifier is None:
@@ -239,6 +245,7 @@ class Pipeline:
             request_text = self.prompts.debug(field, i + 1, d.name, formula, failures, self._verifier_base)
             if repeated:
                 request_text = self.prompts.repeat(request_text)
+            request_images = self._images(result.failures)
 
     def _final_check(self) -> None:
         spec = self._partial_spec(len(self.subtasks) - 1)
@@ -260,23 +267,25 @@ class Pipeline:
             d = self.subtasks[i]
             stage = f"final: subtask {i + 1} {field}"
             failures = [t for o, t in zip(result.failures, self._failure_texts(result)) if o.subtask == i]
+            images = self._images([o for o in result.failures if o.subtask == i])
             if field == "masks":  # a mask check failed: ask for the two masks again, with what failed
                 text = ("Verification of the masks failed:\n\n" + "\n\n".join(failures) + "\n\n"
                         + self.prompts.masks(self.space, i + 1, len(self.subtasks), d.name))
-                d.navigate_mask, d.interact_mask = self._ask("masks", text, lambda t, fr: parse_masks(t, self.space, fr))
+                d.navigate_mask, d.interact_mask = self._ask(
+                    "masks", text, lambda t, fr: parse_masks(t, self.space, fr), images)
                 self.progress(stage, f"revised: navigate {d.navigate_mask}, interact {d.interact_mask}")
                 spec = self._partial_spec(len(self.subtasks) - 1)
                 continue
             text = self.prompts.debug(field, i + 1, d.name, getattr(d, field), failures, self._verifier_base)
             formula = self._ask(field, text, lambda t, fr: parse_formula_reply(
-                t, field, self.space, self.settings.require_task_vars, fr))
+                t, field, self.space, self.settings.require_task_vars, fr), images)
             setattr(d, field, formula)
             self.progress(stage, f"revised: {formula}")
             spec = self._partial_spec(len(self.subtasks) - 1)
 
     # -- one request with its corrections ---------------------------------------------------------
-    def _ask(self, stage: str, text: str, parse: Callable):
-        self.messages.append(("user", text))
+    def _ask(self, stage: str, text: str, parse: Callable, images: Sequence[str] = ()):
+        self.messages.append(("user", with_images(text, images)))
         s = self.settings
         for attempt in range(s.max_corrections + 1):
             request = ChatRequest(tuple(self.messages), temperature=s.temperature, seed=s.seed,
@@ -303,6 +312,12 @@ class Pipeline:
         raise AssertionError("unreachable")
 
     # -- verification helpers ---------------------------------------------------------------------
+    def _images(self, failures) -> tuple[str, ...]:
+        """The pictures to attach to a debug request: none unless settings.images is on."""
+        if not self.settings.images:
+            return ()
+        return tuple(p for o in failures for p in getattr(o, "images", ()))[: self.settings.max_images]
+
     @property
     def _verifier_base(self) -> int:
         return int(getattr(self.verifier, "subtask_base", 1))

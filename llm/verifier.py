@@ -32,6 +32,7 @@ class CheckOutcome:
     seconds: float = 0.0
     debug_prompt: str | None = None
     detail: str = ""  # the verifier's one-line account (e.g. "solver timeout after 60 s")
+    images: tuple[str, ...] = ()  # PNG pictures of the counterexample (Z3Verifier with images_dir)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -100,9 +101,14 @@ class Z3Verifier:
     subtask_base = 0  # verify/counterexample.py writes "subtask 0", "psi_0"
 
     def __init__(self, horizon: int = 25, n_distinct: int = 10, timeout_s: float = 60.0,
-                 inconclusive: str = "reject", progress: Callable[[str], None] | None = None, **extra):
-        """`extra`: further VerifyConfig fields (distinct, induction, symmetry, seed)."""
+                 inconclusive: str = "reject", progress: Callable[[str], None] | None = None,
+                 images_dir: str | None = None, **extra):
+        """`extra`: further VerifyConfig fields (distinct, induction, symmetry, seed). `images_dir`:
+        draw each counterexample there (verify.pictures) and name its PNG in the outcome."""
         from verify import VerifyConfig
+
+        self.images_dir = images_dir
+        self._checks_run = 0
 
         self.config = VerifyConfig(horizon=horizon, n_distinct=n_distinct, timeout_s=float(timeout_s),
                                    inconclusive=inconclusive, **extra)  # validates every setting now
@@ -124,9 +130,20 @@ class Z3Verifier:
 
         report = verify_spec(as_verifiable(spec), self.config, checks=None if checks is None else list(checks),
                              progress=each)
+        self._checks_run += 1
+        if self.images_dir is not None and report.failures:
+            import pathlib
+
+            from verify.pictures import report_pictures
+
+            # one file stem per verifier call: a later round must not overwrite what an earlier
+            # request attached (the transcript keys requests by the image bytes)
+            report_pictures(report, pathlib.Path(self.images_dir) / f"check{self._checks_run:03d}")
         outcomes = tuple(
             CheckOutcome(spec=r.spec, subtask=r.subtask, verdict=r.verdict, seconds=float(r.seconds or 0.0),
-                         debug_prompt=r.debug_prompt, detail=str(getattr(r, "detail", "") or ""))
+                         debug_prompt=r.debug_prompt, detail=str(getattr(r, "detail", "") or ""),
+                         images=tuple([r.counterexample["pictures"]["png"]]
+                                      if r.counterexample and "pictures" in r.counterexample else ()))
             for r in report.results)
         raw = report.to_json()
         if isinstance(raw, str):
