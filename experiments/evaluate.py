@@ -6,6 +6,9 @@
 masks=run applies each policy's training-time masks (MRBT masks for mrbt runs, none otherwise);
 masks=mrbt gives every policy the MRBT's masks at deployment (the paper's transfer study);
 masks=none evaluates without masks. Writes eval_<masks>.json (and eval_<masks>.gif) in the folder.
+The GIF shows one episode of run gif_run, each frame beside the reactive tree's view of it: leaf
+states, the leaves the tick visited (>), the active leaf (boxed; its mask applies), the step's
+reward and the allowed actions.
 """
 
 from __future__ import annotations
@@ -51,24 +54,92 @@ def deployment_env(study, masks: str):
     return env, ppo.make_trainer(study.ppo_cfg, env), env.default_params, None
 
 
-def write_gif(path: Path, env, trainer, params, env_params, key, max_steps: int, greedy: bool):
-    from envs.minigrid.render import render_rgb
-    from envs.minigrid.render import write_gif as _write
+def _tree_view(wrapper):
+    """Jitted (reactive state, env state) -> the tick the wrapper makes on that env state: leaf
+    states after it, which leaves it visited, the tree's mask. None when the wrapper has no
+    reactive tree (the task ablation's deployment without a spec)."""
+    tree = getattr(wrapper, "reactive_tree", None)
+    if tree is None:
+        return None, None
 
-    step = jax.jit(env.env.step)  # no auto-reset: the GIF ends with the episode
-    act = jax.jit(lambda p, o, k: trainer.policy(p, jax.tree_util.tree_map(lambda x: x[None], o), k, greedy)[0])
+    @jax.jit
+    def view(reactive, env_state):
+        out = tree.tick_full(reactive, wrapper._labels(env_state))
+        return out.state[: tree.num_leaves], out.ticked, out.mask
+
+    return tree, view
+
+
+def _panel(template, tree, view, reactive, env_state, reward, mask, step: int):
+    from mrbt_jax.tree.picture import tree_panel
+
+    states, ticked, tree_mask = (np.asarray(x) for x in view(reactive, env_state))
+    active = int(np.max(np.where(ticked, np.arange(len(ticked)), -1)))  # the leaf whose mask applies
+    names = tree.action_names
+    notes = [f"step {step}" + ("" if reward is None else f"  reward {float(reward):+.2f}"),
+             f"active: {tree.leaf_names[active]}",
+             "mask (next action): " + " ".join(a for a, ok in zip(names, np.asarray(mask)) if ok)]
+    if not np.array_equal(tree_mask, np.asarray(mask)):
+        notes.append("tree's mask (not applied): " + " ".join(a for a, ok in zip(names, tree_mask) if ok))
+    return tree_panel(template, states, ticked, active, notes), active
+
+
+def _beside(env_frame: np.ndarray, panel: np.ndarray) -> np.ndarray:
+    k = max(1, panel.shape[0] // env_frame.shape[0])  # a small grid (DoorKey-5x5) is scaled up, tiles kept sharp
+    env_frame = np.repeat(np.repeat(env_frame, k, axis=0), k, axis=1)
+    h = max(env_frame.shape[0], panel.shape[0])
+    out = np.full((h, env_frame.shape[1] + panel.shape[1], 3), 255, np.uint8)
+    out[: env_frame.shape[0], : env_frame.shape[1]] = env_frame
+    out[: panel.shape[0], env_frame.shape[1]:] = panel
+    return out
+
+
+def episode_frames(env, act, env_params, key, max_steps: int):
+    """Roll one episode of AutoReset(MRBTWrapper) `env` without its auto-reset, `act(obs, key)`
+    choosing actions. Returns (frames, success, active leaf per frame); each frame is the env
+    beside the tree (ticked leaves, leaf states, the active leaf, the step's reward, the allowed
+    actions) when the wrapper has a reactive tree, the env alone otherwise."""
+    from envs.minigrid.render import render_rgb
+
+    wrapper = env.env
+    tree, view = _tree_view(wrapper)
+    template = None
+    if tree is not None:
+        from mrbt_jax.tree import build_template
+
+        template = build_template(wrapper.spec.subtasks)
+    step = jax.jit(wrapper.step)  # no auto-reset: the GIF ends with the episode
     key, k0 = jax.random.split(key)
     obs, state = jax.jit(env.reset)(k0, env_params)
-    frames = [render_rgb(state.env_state)]
+
+    def frame(st, reactive_before, reward, obs, t):
+        img = render_rgb(st.env_state)
+        if tree is None:
+            return img, None
+        panel, active = _panel(template, tree, view, reactive_before, st.env_state, reward, obs["action_mask"], t)
+        return _beside(img, panel), active
+
+    first, active = frame(state, tree.init() if tree is not None else None, None, obs, 0)
+    frames, actives = [first], [active]
     success = False
-    for _ in range(max_steps):
+    for t in range(1, max_steps + 1):
         key, ka, ks = jax.random.split(key, 3)
-        inner_obs, inner_state, _, term, trunc, info = step(ks, state, act(params, obs, ka), env_params)
-        frames.append(render_rgb(inner_state.env_state))
+        inner_obs, inner_state, reward, term, trunc, info = step(ks, state, act(obs, ka), env_params)
+        img, active = frame(inner_state, state.reactive, reward, inner_obs, t)
+        frames.append(img)
+        actives.append(active)
         if bool(term) or bool(trunc):
             success = bool(info["success"])
             break
         obs, state = inner_obs, inner_state
+    return frames, success, actives
+
+
+def write_gif(path: Path, env, trainer, params, env_params, key, max_steps: int, greedy: bool):
+    from envs.minigrid.render import write_gif as _write
+
+    policy = jax.jit(lambda p, o, k: trainer.policy(p, jax.tree_util.tree_map(lambda x: x[None], o), k, greedy)[0])
+    frames, success, _ = episode_frames(env, lambda o, k: policy(params, o, k), env_params, key, max_steps)
     _write(path, frames)
     return success, len(frames) - 1
 

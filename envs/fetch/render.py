@@ -61,7 +61,7 @@ def save_gif(frames, path: str, fps: int = 12) -> str:
     frames = [np.asarray(f, np.uint8) for f in frames]
     if not frames:
         raise ValueError("save_gif needs at least one frame")
-    imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
+    imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)  # milliseconds
     return path
 
 

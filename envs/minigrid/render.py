@@ -202,7 +202,7 @@ def write_gif(path, frames, fps: int = 8) -> None:
     frames = [np.asarray(f) for f in frames]
     if not frames:
         raise ValueError("write_gif: no frames")
-    imageio.mimsave(str(path), frames, duration=1.0 / fps, loop=0)
+    imageio.mimsave(str(path), frames, duration=1000.0 / fps, loop=0)  # milliseconds
 
 
 def rollout_gif(env, path, key, actions=None, policy=None, steps: int = 100, tile_size: int = 16, fps: int = 8):

@@ -108,3 +108,52 @@ def draw(tree: Node, path, engine: str = "auto", leaf_states: Seq[int] | None = 
         subprocess.run([dot, f"-T{fmt}", "-o", str(path)], input=render_dot(tree).encode(), check=True)
         return path, "dot"
     return draw_matplotlib(tree, path, leaf_states, highlight, title), "matplotlib"
+
+
+# -- a compact panel for animations (one per frame: no matplotlib, fixed size per tree) -----------
+
+_PANEL_LINE = 15
+_ACTIVE_EDGE = (31, 95, 209)
+
+
+def _rgb(hex_colour: str) -> tuple[int, int, int]:
+    return tuple(int(hex_colour[i:i + 2], 16) for i in (1, 3, 5))
+
+
+def tree_panel(tree: Node, leaf_states: Seq[int] | None = None, ticked: Seq[bool] | None = None,
+               active: int | None = None, notes: Seq[str] = (), width: int = 380, note_lines: int = 4):
+    """uint8[h, width, 3]: the tree as an indented outline (-> Sequence, ? Fallback, * memory),
+    leaves coloured by state, ticked leaves marked '>', the active leaf (whose mask applies) boxed,
+    then `note_lines` lines of notes (step reward, allowed actions). The height depends only on
+    the tree and note_lines, so every frame of one animation has the same size."""
+    import numpy as np
+    from PIL import Image, ImageDraw, ImageFont
+
+    font = ImageFont.load_default(size=11)
+    items = layout(tree)
+    h = (len(items) + note_lines) * _PANEL_LINE + 12
+    img = Image.new("RGB", (width, h), (255, 255, 255))
+    d = ImageDraw.Draw(img)
+    for row, it in enumerate(items):
+        node, y = it["node"], 4 + row * _PANEL_LINE
+        x = 6 + 14 * it["depth"]
+        if isinstance(node, Leaf):
+            k = it["leaf"]
+            kind = "?" if node.machine.kind == "condition" else "!"
+            text = f"{kind} {node.name}"
+            if leaf_states is not None:
+                st = Status(int(leaf_states[k]))
+                d.rectangle([x - 3, y - 1, width - 4, y + _PANEL_LINE - 2], fill=_rgb(_STATE_COLOUR[st]))
+                text += f"  [{_STATE_NAME[st]}]"
+            if ticked is not None and ticked[k]:
+                d.text((x - 12, y), ">", fill=(0, 0, 0), font=font)
+            if active is not None and k == active:
+                d.rectangle([x - 3, y - 1, width - 4, y + _PANEL_LINE - 2], outline=_ACTIVE_EDGE, width=2)
+        else:
+            text = ("->" if isinstance(node, Sequence) else "?") + ("*" if node.memory else "") + f" {node.name}"
+        d.text((x, y), text, fill=(0, 0, 0), font=font)
+    y0 = 8 + len(items) * _PANEL_LINE
+    d.line([4, y0 - 3, width - 4, y0 - 3], fill=(150, 150, 150))
+    for i, line in enumerate(list(notes)[:note_lines]):
+        d.text((6, y0 + i * _PANEL_LINE), line, fill=(0, 0, 0), font=font)
+    return np.asarray(img)
