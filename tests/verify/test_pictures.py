@@ -107,3 +107,24 @@ def test_fetch_sketch_without_opengl(monkeypatch, tmp_path):
     assert frames.shape[0] == 3
     top = [f[:240, 60:300] for f in frames]  # the sketch itself, above the text
     assert not np.array_equal(top[0], top[1]) and not np.array_equal(top[1], top[2])
+
+
+def test_fetch_frames_are_mujoco_renders_where_opengl_works(tmp_path):
+    """With a GL backend (MUJOCO_GL=egl) the frames are the MJCF scene posed at the decoded values:
+    moving the block in the witness moves it in the picture."""
+    from envs.fetch.render import renderer_available
+
+    ok, why = renderer_available()
+    if not ok:
+        pytest.skip(f"no MuJoCo OpenGL backend (try MUJOCO_GL=egl): {why}")
+    steps = [{"t": t, "goal": False, "labels": {"psi_0": False},
+              "predicates": {"grip_pos": [1.34, 0.75, 0.53], "block_pos": [1.25 + 0.08 * t, 0.75, 0.425],
+                             "finger_width": 0.1, "gripper_closed": False, "block_held": False,
+                             "target_pos": [[1.3, 0.6, 0.425]]}} for t in range(2)]
+    steps[0]["action"] = "+x"
+    info = pictures.write_pictures({"task_space": "pickandplace", "horizon": 2, "task": {}, "steps": steps},
+                                   tmp_path / "m")
+    assert info["renderer"] == "mujoco" and info["frames"] == 2
+    frames = iio.imread(info["gif"], index=None)
+    scene = [f[4:244, 20:340] for f in frames]  # the 320 x 240 render, centred in a 360-wide frame
+    assert not np.array_equal(scene[0], scene[1])
