@@ -64,7 +64,7 @@ def _tree_view(wrapper):
 
     @jax.jit
     def view(reactive, env_state):
-        out = tree.tick_full(reactive, wrapper._labels(env_state))
+        out = tree.tick_full(reactive, tree.label(wrapper.env.predicates(env_state), wrapper.env.task(env_state)))
         return out.state[: tree.num_leaves], out.ticked, out.mask
 
     return tree, view

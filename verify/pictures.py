@@ -1,7 +1,7 @@
 """Pictures of counterexamples: a decoded trajectory (verify.counterexample.decode_trajectory) as
 a PNG strip and an animated GIF, one frame per step, the formula values written under each frame.
 
-    python -m verify.run config=doorkey pictures=true      # <report stem>.<spec>[.<subtask>].png/.gif
+    python -m verify.run spec=my.yaml pictures=true      # <report stem>.<spec>[.<subtask>].png/.gif
 
 MiniGrid frames are drawn by the environment's own tile renderer (envs.minigrid.render) from the
 decoded state. Fetch frames are MuJoCo's render of the scene (envs.fetch.render) posed at the
