@@ -14,9 +14,8 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from mrbt_jax.cli import UsageError, key_value_pairs
+from mrbt_jax.safe_yaml import InputFileError, load_yaml_text
 from mrbt_jax.spec_files import CONFIG_DIR, read_config_file
 
 DEFAULTS: dict[str, Any] = {
@@ -72,8 +71,8 @@ def _parse_value(text: str):
         except ValueError:
             pass
     try:
-        return yaml.safe_load(text) if text != "" else ""
-    except yaml.YAMLError:
+        return load_yaml_text(text, "command-line value") if text != "" else ""
+    except InputFileError:  # not YAML: the text itself (validation names the key if that is wrong)
         return text
 
 
@@ -110,6 +109,21 @@ def load_config_file(name_or_path: str) -> dict:
     except ValueError as e:  # not a mapping
         raise ConfigError(str(e)) from None
     return _numbers(data)
+
+
+def read_run_config(run_dir) -> dict:
+    """The config.yaml that experiments.run saved in a run folder, read with the input limits of
+    mrbt_jax.safe_yaml (it may have been edited by hand); a bad one is a UsageError."""
+    from mrbt_jax.safe_yaml import read_data_file
+
+    path = Path(run_dir) / "config.yaml"
+    try:
+        data = read_data_file(path, "run config")
+    except InputFileError as e:
+        raise UsageError(str(e)) from None
+    if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+        raise UsageError(f"run config {path}: not a saved run config (a mapping with a 'config' mapping)")
+    return data
 
 
 def _numbers(value):

@@ -17,9 +17,9 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import yaml
 
 from experiments import checkpoint
+from experiments.config import read_run_config
 from experiments.study import build_study, load_run_spec
 from mrbt_jax import ppo
 from mrbt_jax.autoreset import AutoReset
@@ -84,7 +84,7 @@ def main(argv=None):
     gif_on = parse_bool("gif", args.get("gif", "true"))
     if not (run_dir / "config.yaml").is_file():
         raise SystemExit(f"error: run={run_dir}: not a run folder of experiments.run (no config.yaml)")
-    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    saved = read_run_config(run_dir)
     study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))  # replay on one device
     if gif_on and gif_run >= study.num_runs:
         raise UsageError(f"gif_run={gif_run}, but the run folder holds {study.num_runs} runs "

@@ -19,8 +19,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import yaml
 
+from experiments.config import read_run_config
 from mrbt_jax.cli import key_values, parse_int, run
 
 KEYS = ("run", "episodes", "seed")
@@ -108,7 +108,7 @@ def main(argv=None) -> dict:
     run_dir = Path(args["run"])
     if not (run_dir / "config.yaml").is_file():
         raise SystemExit(f"error: run={run_dir}: not a run folder of experiments.run (no config.yaml)")
-    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    saved = read_run_config(run_dir)
     if saved["config"]["env"] not in ("pickandplace", "pickandplace2"):
         raise SystemExit(f"error: run={run_dir} trained env={saved['config']['env']!r}; this tool reads Fetch runs "
                          "(pickandplace, pickandplace2)")

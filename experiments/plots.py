@@ -98,12 +98,12 @@ def first_reach_in(curves: dict, threshold: float = 0.8) -> dict:
 
 def run_num_envs(run_dir: Path) -> int:
     """Envs per seed of a run folder (config.yaml's ppo.num_envs), 1 when it does not say."""
-    import yaml
+    from mrbt_jax.safe_yaml import read_data_file
 
     path = Path(run_dir) / "config.yaml"
     if not path.exists():
         return 1
-    ppo = (yaml.safe_load(path.read_text()) or {}).get("ppo") or {}
+    ppo = (read_data_file(path, "run config") or {}).get("ppo") or {}
     return int(ppo.get("num_envs", 1))
 
 

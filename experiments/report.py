@@ -54,7 +54,6 @@ from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 KEYS = ("add", "command", "data", "docs", "figures", "tables")
 USAGE = ("usage: python -m experiments.report add=<run folder>[,<run folder>...] [command=\"<run args>\"] "
@@ -127,7 +126,12 @@ def number_text(value, digits: int = 10) -> str:
 # -- reading a run folder ------------------------------------------------------------------------
 
 def read_yaml(path: Path) -> dict:
-    data = yaml.safe_load(path.read_text())
+    from mrbt_jax.safe_yaml import InputFileError, read_data_file
+
+    try:
+        data = read_data_file(path, "run config")
+    except InputFileError as e:
+        raise ReportError(str(e)) from None
     if not isinstance(data, dict):
         raise ReportError(f"{path}: not a mapping")
     return data

@@ -34,7 +34,7 @@ import yaml
 
 from experiments import checkpoint
 from experiments import run_outputs as outputs
-from experiments.config import DEFAULTS, ConfigError, resolve_config
+from experiments.config import DEFAULTS, ConfigError, read_run_config, resolve_config
 from experiments.study import build_study, default_seeds, run_dir_name
 from mrbt_jax import sharding as shd
 from mrbt_jax.cli import UsageError, run
@@ -83,7 +83,7 @@ def prepare(argv: list[str]):
         extra = [k.split("=")[0] for k in argv if k.split("=")[0] not in allowed]
         if extra:
             raise ConfigError(f"resume takes the run's own config; only {sorted(allowed)} may be given, got {extra}")
-        saved = yaml.safe_load(saved_path.read_text())
+        saved = read_run_config(run_dir)
         cfg = {**DEFAULTS, **saved["config"], "resume": str(run_dir),
                **{k: cfg[k] for k in allowed - {"resume"}}}
         start_runtime(cfg)

@@ -33,7 +33,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 KEYS = {"run", "episodes", "settings", "masks", "greedy", "seed", "time_limit", "wind", "winds", "gif",
         "gif_run", "layout", "out", "expert"}
@@ -108,10 +107,15 @@ def check_run_folder(run_dir: Path, layout: str | None):
     from envs.minigrid.dronesupplier_layout import load_layout
     from envs.quadrotor.world import MapMismatch, check_against_grid, world_from_layout
     from experiments import checkpoint
+    from experiments.config import read_run_config
+    from mrbt_jax.cli import UsageError
 
     if not (run_dir / "config.yaml").is_file():
         raise BadInput(f"run={run_dir}: not a run folder of experiments.run (no config.yaml)")
-    saved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    try:
+        saved = read_run_config(run_dir)
+    except UsageError as e:
+        raise BadInput(e.message) from None
     env = (saved or {}).get("config", {}).get("env")
     if env != "dronesupplier":
         raise BadInput(f"run={run_dir}: not a DroneSupplier run folder (env={env}); the transfer study flies "

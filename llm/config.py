@@ -1,7 +1,7 @@
 """Configuration of `python -m llm.generate`: defaults, config files, `key=value` overrides.
 
 `config=NAME` reads `llm/configs/NAME.yaml` (or a path to a YAML file); overrides are dotted
-keys (`llm.mode=replay`, `pipeline.max_rounds=3`). Values are read with `yaml.safe_load`, which
+keys (`llm.mode=replay`, `pipeline.max_rounds=3`). Values are read with `mrbt_jax.safe_yaml`, which
 turns text into plain scalars and lists and runs nothing. An unknown key or a value of the wrong
 type is an error that names the key and lists the valid ones.
 """
@@ -11,9 +11,10 @@ from __future__ import annotations
 import copy
 import pathlib
 
-import yaml
+import math
 
 from mrbt_jax.cli import UsageError, key_value_pairs
+from mrbt_jax.safe_yaml import InputFileError, load_yaml_text, quote, read_data_file
 
 CONFIG_DIR = pathlib.Path(__file__).parent / "configs"
 MODES = ("live", "record", "replay")
@@ -83,7 +84,9 @@ def _set(flat: dict, key: str, value, origin: str) -> None:
     if isinstance(value, bool) and bool not in types:
         raise ConfigError(f"{origin}: {key} must be {_type_names(types)}, got a boolean")
     if not isinstance(value, types):
-        raise ConfigError(f"{origin}: {key} must be {_type_names(types)}, got {value!r}")
+        raise ConfigError(f"{origin}: {key} must be {_type_names(types)}, got {quote(value)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{origin}: {key} must be a finite number, got {value!r}")
     flat[key] = value
 
 
@@ -110,14 +113,22 @@ def load_config(args: list[str]) -> dict:
         path = pathlib.Path(name) if name.endswith((".yaml", ".yml")) else CONFIG_DIR / f"{name}.yaml"
         if not path.is_file():
             have = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
-            raise ConfigError(f"config {name!r}: {path} not found; configs: {have}")
-        data = yaml.safe_load(path.read_text()) or {}
+            what = "is a directory, not a file" if path.is_dir() else "not found"
+            raise ConfigError(f"config {name!r}: {path} {what}; configs: {have}")
+        try:
+            data = read_data_file(path, "config file") or {}
+        except InputFileError as e:
+            raise ConfigError(str(e)) from None
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: expected a mapping at the top level")
         for k, v in _flatten(data).items():
             _set(flat, k, v, str(path))
     for k, v in overrides:
-        _set(flat, k, yaml.safe_load(v) if v != "" else None, "command line")
+        try:
+            value = load_yaml_text(v, f"command line {k}") if v != "" else None
+        except InputFileError as e:
+            raise ConfigError(str(e)) from None
+        _set(flat, k, value, "command line")
     if not flat["task_space"]:
         raise ConfigError("no task space: give config=<name> (llm/configs/) or task_space=<name>")
     if flat["llm.mode"] not in MODES:

@@ -32,6 +32,7 @@ from typing import Any, Mapping
 import yaml
 
 from mrbt_jax.logic import Formula, FormulaError, parse_formula
+from mrbt_jax.safe_yaml import InputFileError, one_line, quote, read_data_file
 from mrbt_jax.schema import TaskSpace, get_task_space
 
 FORMAT = "mrbt-spec/1"
@@ -41,6 +42,8 @@ SOURCES = ("hand-written", "generated")
 
 class SpecError(ValueError):
     def __init__(self, field: str, message: str, origin: str | None = None):
+        # one bounded line: the message may quote input (a huge or expanded value)
+        message = one_line(message, 800)
         self.field, self.message, self.origin = field, message, origin
         where = f"{origin}: " if origin else ""
         super().__init__(f"{where}{field}: {message}")
@@ -110,7 +113,7 @@ _PROV_KEYS = {f.name for f in dataclasses.fields(Provenance)}
 def _unknown(keys, allowed, field, origin):
     extra = sorted(set(keys) - allowed)
     if extra:
-        raise SpecError(field or "spec", f"unknown key(s) {extra}; valid keys: {sorted(allowed)}", origin)
+        raise SpecError(field or "spec", f"unknown key(s) {quote(extra)}; valid keys: {sorted(allowed)}", origin)
 
 
 def _str(value, field, origin, allow_none=False) -> str | None:
@@ -119,23 +122,37 @@ def _str(value, field, origin, allow_none=False) -> str | None:
     if isinstance(value, (_dt.date, _dt.datetime)):
         return value.isoformat()
     if not isinstance(value, str) or (not allow_none and not value.strip()):
-        raise SpecError(field, f"expected a non-empty string, got {value!r}", origin)
+        raise SpecError(field, f"expected a non-empty string, got {quote(value)}", origin)
     return value
 
 
 def _mask(value, field, ts: TaskSpace, origin) -> tuple[str, ...]:
     if not isinstance(value, (list, tuple)):
-        raise SpecError(field, f"expected a list of action names, got {value!r}", origin)
+        raise SpecError(field, f"expected a list of action names, got {quote(value)}", origin)
     if not value:
         raise SpecError(field, "an action mask must allow at least one action", origin)
     seen = []
     for j, a in enumerate(value):
         if a not in ts.actions:
-            raise SpecError(f"{field}[{j}]", f"unknown action {a!r}; valid actions: {', '.join(ts.actions)}", origin)
+            raise SpecError(f"{field}[{j}]", f"unknown action {quote(a)}{_lookalike_hint(a, ts.actions)}; "
+                            f"valid actions: {', '.join(ts.actions)}", origin)
         if a in seen:
             raise SpecError(f"{field}[{j}]", f"action {a!r} listed twice", origin)
         seen.append(a)
     return tuple(seen)
+
+
+def _lookalike_hint(name, valid) -> str:
+    """For a name that is not valid as written but is after NFKC folding (fullwidth letters,
+    ligatures): say so, since the two look the same in a terminal."""
+    import unicodedata
+
+    if not isinstance(name, str) or name.isascii():
+        return ""
+    folded = unicodedata.normalize("NFKC", name)
+    bad = next(c for c in name if not c.isascii())
+    same = f"; did you mean {folded!r}?" if folded in valid else ""
+    return f" (non-ASCII character {bad!r} U+{ord(bad):04X}; names are ASCII{same})"
 
 
 def _formula(value, field, ts, origin) -> str:
@@ -143,7 +160,7 @@ def _formula(value, field, ts, origin) -> str:
     try:
         parse_formula(text, ts)
     except FormulaError as e:
-        raise SpecError(field, "invalid formula: " + e.render(), origin) from None
+        raise SpecError(field, "invalid formula: " + e.one_line(), origin) from None
     return text
 
 
@@ -153,7 +170,7 @@ def spec_from_dict(data: Any, origin: str | None = None) -> Spec:
     _unknown(data.keys(), _TOP_KEYS, "spec", origin)
     fmt = data.get("format", FORMAT)
     if fmt != FORMAT:
-        raise SpecError("format", f"unsupported format {fmt!r}; this version reads {FORMAT!r}", origin)
+        raise SpecError("format", f"unsupported format {quote(fmt)}; this version reads {FORMAT!r}", origin)
     if "task_space" not in data:
         raise SpecError("task_space", "missing", origin)
     name = _str(data["task_space"], "task_space", origin)
@@ -172,7 +189,7 @@ def spec_from_dict(data: Any, origin: str | None = None) -> Spec:
             prov_vals[k] = _str(prov_raw[k], f"provenance.{k}", origin, allow_none=True)
     prov = Provenance(**{k: v for k, v in prov_vals.items() if v is not None or k != "notes"})
     if prov.source not in SOURCES:
-        raise SpecError("provenance.source", f"must be one of {SOURCES}, got {prov.source!r}", origin)
+        raise SpecError("provenance.source", f"must be one of {SOURCES}, got {quote(prov.source)}", origin)
     if prov.source == "generated" and not prov.model:
         raise SpecError("provenance.model", "a generated spec must name the model that generated it", origin)
 
@@ -207,11 +224,10 @@ def load_spec(source: str | Path | Mapping) -> Spec:
     path = Path(source)
     if not path.exists():
         raise SpecError("spec", f"file not found: {path}")
-    text = path.read_text()
     try:
-        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (yaml.YAMLError, json.JSONDecodeError) as e:
-        raise SpecError("spec", f"not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {e}", str(path)) from None
+        data = read_data_file(path, "spec file")
+    except InputFileError as e:
+        raise SpecError("spec", f"not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {e}") from None
     return spec_from_dict(data, origin=str(path))
 
 

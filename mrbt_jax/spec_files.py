@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import yaml
+from mrbt_jax.safe_yaml import read_data_file
 
 #: the repository root: explicit spec paths given relative to it resolve from any directory
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -81,8 +81,9 @@ def load_spec_for(spec: str | Path | None, task_space: str):
 
 
 def read_config_file(path: Path) -> dict:
-    """The mapping of a YAML config file (experiments.config validates its keys)."""
-    data = yaml.safe_load(path.read_text()) or {}
+    """The mapping of a YAML config file (experiments.config validates its keys); an unreadable
+    file raises InputFileError, a ValueError."""
+    data = read_data_file(path, "config file") or {}
     if not isinstance(data, dict):
         raise ValueError(f"{path}: a config file must be a mapping")
     return data

@@ -86,6 +86,15 @@ class FormulaError(ValueError):
             out += f"\n  hint: {self.hint}"
         return out
 
+    def one_line(self, limit: int = 400) -> str:
+        """The error on one line (for a CLI's `error:` line): position, message, the formula
+        (cut short), hint."""
+        where = f"column {self.pos[1] + 1}: " if self.pos else ""
+        src = " ".join(self.source.split())
+        src = src if len(src) <= 120 else src[:117] + "..."
+        out = f"{where}{self.message} in `{src}`" + (f"; hint: {self.hint}" if self.hint else "")
+        return out if len(out) <= limit else out[: limit - 3] + "..."
+
 
 def parse_formula(source: str, space: TaskSpace, expect: Type | None = BOOL) -> ir.Formula:
     """Parse and type-check `source`; by default the result must be a bool formula."""
@@ -98,6 +107,7 @@ def parse_formula(source: str, space: TaskSpace, expect: Type | None = BOOL) -> 
         raise FormulaError(f"formula longer than {MAX_SOURCE_CHARS} characters", text[:200])
     # Formulas are single expressions; joined lines are allowed (as inside parentheses).
     text_one = " ".join(text.splitlines()) if "\n" in text else text
+    _refuse_non_ascii(text_one)
     try:
         tree = ast.parse(text_one, mode="eval")
     except SyntaxError as e:
@@ -112,6 +122,30 @@ def parse_formula(source: str, space: TaskSpace, expect: Type | None = BOOL) -> 
             "compare the value with something, e.g. `... == 1`" if expect == BOOL else None,
         )
     return ir.Formula(text, expr)
+
+
+def _refuse_non_ascii(text: str) -> None:
+    """Formulas are ASCII. Python's parser NFKC-folds identifiers, so `cａrrying_type` (a fullwidth
+    a) would read as the predicate `carrying_type` while the stored text keeps the lookalike: the
+    raw text is checked before parsing."""
+    import unicodedata
+
+    for i, ch in enumerate(text):
+        if ch.isascii():
+            continue
+        j = i
+        while j > 0 and (text[j - 1].isalnum() or text[j - 1] == "_"):
+            j -= 1
+        k = i
+        while k < len(text) and (text[k].isalnum() or text[k] == "_"):
+            k += 1
+        word = text[j:k]
+        folded = unicodedata.normalize("NFKC", word)
+        name = unicodedata.name(ch, "unnamed")
+        hint = (f"retype it as {folded!r} in ASCII" if folded.isascii() and folded != word
+                else "formulas are written in ASCII: predicates, constants and operators")
+        raise FormulaError(f"non-ASCII character {ch!r} (U+{ord(ch):04X} {name}) in {word or ch!r}",
+                           text, (1, i), hint)
 
 
 class _Checker:
