@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from mrbt_jax.cli import UsageError, key_value_pairs
-from mrbt_jax.safe_yaml import InputFileError, load_yaml_text
+from mrbt_jax.safe_yaml import InputFileError, load_yaml_text, quote
 from mrbt_jax.spec_files import CONFIG_DIR, read_config_file
 
 DEFAULTS: dict[str, Any] = {
@@ -46,6 +46,10 @@ DEFAULTS: dict[str, Any] = {
 }
 
 ABLATION_CHOICES = ("task", "procedure", "rbt", "mrbt", "all")
+#: keys that are true or false; YAML reads yes/no/on/off as such, anything else is refused, not coerced
+BOOL_KEYS = ("stochastic", "eval_greedy", "progress", "distributed")
+#: keys that are text (or unset); a number or list there is a mistake, not a name
+TEXT_KEYS = ("env", "spec", "out", "name", "mesh", "resume", "preset", "ablation", "logger")
 LOGGER_CHOICES = ("none", "tensorboard", "wandb")
 
 
@@ -79,7 +83,7 @@ def _parse_value(text: str):
 def _set(cfg: dict, key: str, value, origin: str):
     parts = key.split(".")
     if parts[0] not in DEFAULTS:
-        raise ConfigError(f"{origin}: unknown key {key!r}; valid keys: {', '.join(valid_keys())}")
+        raise ConfigError(f"{origin}: unknown key {quote(key)}; valid keys: {', '.join(valid_keys())}")
     if len(parts) == 1:
         if parts[0] in ("ppo", "env_kwargs"):
             if not isinstance(value, dict):
@@ -90,10 +94,10 @@ def _set(cfg: dict, key: str, value, origin: str):
         cfg[key] = value
         return
     if len(parts) != 2 or parts[0] not in ("ppo", "env_kwargs"):
-        raise ConfigError(f"{origin}: unknown key {key!r}; valid keys: {', '.join(valid_keys())}")
+        raise ConfigError(f"{origin}: unknown key {quote(key)}; valid keys: {', '.join(valid_keys())}")
     if parts[0] == "ppo" and parts[1] not in _ppo_fields():
         hint = " (set total_steps at the top level)" if parts[1] == "total_steps" else ""
-        raise ConfigError(f"{origin}: unknown key {key!r}{hint}; valid keys: {', '.join(valid_keys())}")
+        raise ConfigError(f"{origin}: unknown key {quote(key)}{hint}; valid keys: {', '.join(valid_keys())}")
     cfg[parts[0]][parts[1]] = value
 
 
@@ -165,8 +169,14 @@ def resolve_config(argv: list[str]) -> dict:
 
 
 def validate(cfg: dict) -> dict:
+    for k in BOOL_KEYS:
+        if not isinstance(cfg[k], bool):
+            raise ConfigError(f"{k} must be true or false, got {quote(cfg[k])}")
+    for k in TEXT_KEYS:
+        if cfg[k] is not None and not isinstance(cfg[k], str):
+            raise ConfigError(f"{k} must be a string, got {quote(cfg[k])}")
     if cfg["logger"] not in LOGGER_CHOICES:
-        raise ConfigError(f"logger={cfg['logger']!r}; valid: {', '.join(LOGGER_CHOICES)}")
+        raise ConfigError(f"logger={quote(cfg['logger'])}; valid: {', '.join(LOGGER_CHOICES)}")
     if cfg["logger"] == "wandb":
         import importlib.util
 
@@ -178,23 +188,24 @@ def validate(cfg: dict) -> dict:
         raise ConfigError("no environment: pass config=<name> (one of "
                           f"{', '.join(sorted(p.stem for p in CONFIG_DIR.glob('*.yaml')))}) or env=<name>")
     if cfg["ablation"] not in ABLATION_CHOICES:
-        raise ConfigError(f"ablation={cfg['ablation']!r}; valid: {', '.join(ABLATION_CHOICES)}")
-    if cfg["seeds"] != "auto" and (not isinstance(cfg["seeds"], int) or cfg["seeds"] < 1):
-        raise ConfigError(f"seeds must be a positive int or 'auto', got {cfg['seeds']!r}")
+        raise ConfigError(f"ablation={quote(cfg['ablation'])}; valid: {', '.join(ABLATION_CHOICES)}")
+    if cfg["seeds"] != "auto" and (not isinstance(cfg["seeds"], int) or isinstance(cfg["seeds"], bool)
+                                   or cfg["seeds"] < 1):
+        raise ConfigError(f"seeds must be a positive int or 'auto', got {quote(cfg['seeds'])}")
     for k in ("total_steps", "gpu_seeds", "cpu_seeds", "eval_episodes", "checkpoints"):
         if not isinstance(cfg[k], int) or isinstance(cfg[k], bool) or cfg[k] < 1:
-            raise ConfigError(f"{k} must be a positive int, got {cfg[k]!r}")
-    if not isinstance(cfg["seed"], int):
-        raise ConfigError(f"seed must be an int, got {cfg['seed']!r}")
+            raise ConfigError(f"{k} must be a positive int, got {quote(cfg[k])}")
+    if not isinstance(cfg["seed"], int) or isinstance(cfg["seed"], bool):
+        raise ConfigError(f"seed must be an int, got {quote(cfg['seed'])}")
     if cfg["devices"] not in ("all",) and (isinstance(cfg["devices"], bool) or not isinstance(cfg["devices"], int)
                                            or cfg["devices"] < 1):
-        raise ConfigError(f"devices must be a positive int or 'all', got {cfg['devices']!r}")
+        raise ConfigError(f"devices must be a positive int or 'all', got {quote(cfg['devices'])}")
     if not isinstance(cfg["distributed"], bool):
-        raise ConfigError(f"distributed must be true or false, got {cfg['distributed']!r}")
+        raise ConfigError(f"distributed must be true or false, got {quote(cfg['distributed'])}")
     from mrbt_jax.ppo import PRESETS, make_config
 
     if cfg["preset"] not in PRESETS:
-        raise ConfigError(f"preset={cfg['preset']!r}; valid: {', '.join(PRESETS)}")
+        raise ConfigError(f"preset={quote(cfg['preset'])}; valid: {', '.join(PRESETS)}")
     try:
         make_config(cfg["preset"], total_steps=cfg["total_steps"], **cfg["ppo"])
     except (ValueError, TypeError) as e:

@@ -17,6 +17,7 @@ verification) are the tools' own and keep their own exit statuses.
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Callable, Iterable, Sequence
 
@@ -98,10 +99,14 @@ def parse_int(key: str, text: str, minimum: int | None = None) -> int:
 
 
 def parse_float(key: str, text: str) -> float:
+    """A finite number: float() reads "nan" and "inf", which no setting of the project means."""
     try:
-        return float(str(text).strip())
+        value = float(str(text).strip())
     except ValueError:
         raise UsageError(f"{key} must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise UsageError(f"{key} must be a finite number, got {text!r}")
+    return value
 
 
 def parse_choice(key: str, text: str, choices: Sequence[str]) -> str:

@@ -20,6 +20,7 @@ Design points (each guarded by a test in tests/training):
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -89,6 +90,8 @@ class PPOConfig:
             if not ok:
                 wanted = {"bool": "true or false", "int": "an int", "str": "a string"}.get(kind, "a number")
                 errs.append(f"{f.name} must be {wanted} (got {v!r})")
+            elif kind == "float" and not math.isfinite(v):  # NaN passes every range comparison below
+                errs.append(f"{f.name} must be a finite number (got {v!r})")
         if errs:
             raise ValueError("invalid PPO config: " + "; ".join(errs))
         for name in ("total_steps", "num_envs", "num_steps", "minibatch_size", "update_epochs", "window",

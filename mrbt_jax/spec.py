@@ -227,7 +227,7 @@ def load_spec(source: str | Path | Mapping) -> Spec:
     try:
         data = read_data_file(path, "spec file")
     except InputFileError as e:
-        raise SpecError("spec", f"not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {e}") from None
+        raise SpecError("spec", str(e)) from None
     return spec_from_dict(data, origin=str(path))
 
 

@@ -16,6 +16,7 @@ seconds). Exit status: 0 verified (or inconclusive=accept and no check failed: t
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from pathlib import Path
 
@@ -81,6 +82,27 @@ def parse_only(text: str | None):
     return out
 
 
+def writable_out(out: Path) -> Path:
+    """`out` checked before any check runs (a long verification must not end in a crash for want
+    of a folder): its folder is made and a file created in it and removed again."""
+    import tempfile
+
+    if out.is_dir():
+        raise UsageError(f"out={out} is a directory; give the report's file name, e.g. out={out / 'report.json'}")
+    folder = next((p for p in (out.parent, *out.parent.parents) if p.exists()), None)
+    if folder is not None and not folder.is_dir():
+        raise UsageError(f"out={out}: {folder} is not a folder")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out.parent, prefix=".write-test-"):
+            pass
+        if out.exists() and not os.access(out, os.W_OK):
+            raise PermissionError(13, "permission denied")
+    except OSError as e:
+        raise UsageError(f"out={out}: cannot write there: {e.strerror or e}") from None
+    return out
+
+
 EXIT_VERIFIED, EXIT_FAILED, EXIT_USAGE, EXIT_INCONCLUSIVE = 0, 1, 2, 3
 
 
@@ -109,6 +131,14 @@ def main(argv: list[str] | None = None) -> int:
             print(note, flush=True)
     if not path.exists():
         raise UsageError(f"spec file not found: {path}")
+    try:
+        checks = parse_only(args.get("only"))
+    except ValueError as e:
+        raise SystemExit(f"only: {e}") from None
+    if checks == []:  # `only=,`: nothing to check must not read as verified
+        raise UsageError(f"only={args['only']!r} names no check; give spec names such as "
+                         "only=completion_correctness:0,maximal_reward")
+    out = writable_out(Path(args.get("out") or Path("results") / "verify" / f"{path.stem}.json"))
     from mrbt_jax.spec import SpecError, load_spec
 
     try:
@@ -123,10 +153,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  [{k}/{n}] {r.spec}{sub}: {r.verdict} ({r.seconds:.2f} s)", flush=True)
 
     try:
-        checks = parse_only(args.get("only"))
-    except ValueError as e:
-        raise SystemExit(f"only: {e}") from None
-    try:
         report = verify_spec(spec, config, checks=checks, progress=progress)
     except ValueError as e:  # an unknown specification or subtask in only=
         raise SystemExit(f"error: {e}") from None
@@ -138,9 +164,10 @@ def main(argv: list[str] | None = None) -> int:
         if r.debug_prompt:
             print("\n--- debug prompt:", r.spec, "" if r.subtask is None else r.subtask, "---")
             print(r.debug_prompt)
-    out = Path(args.get("out") or Path("results") / "verify" / f"{path.stem}.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(report.to_json())
+    try:
+        out.write_text(report.to_json())
+    except OSError as e:  # writable when checked, not any more (disk full, removed folder)
+        raise UsageError(f"out={out}: cannot write the report: {e.strerror or e}") from None
     print(f"\nreport written to {out}")
     if report.status == "failed":
         return EXIT_FAILED

@@ -77,7 +77,7 @@ def test_malformed_spec_names_the_field(path, value, field, words):
 def test_unparseable_file(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("task_space: [lockedroom\n")
-    with pytest.raises(SpecError, match="not valid YAML"):
+    with pytest.raises(SpecError, match="invalid YAML at line 2"):
         load_spec(p)
     p2 = tmp_path / "list.yaml"
     p2.write_text(yaml.safe_dump([1, 2]))
