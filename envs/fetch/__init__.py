@@ -36,7 +36,7 @@ def resolve_engine(engine: str) -> str:
     return "c" if jax.default_backend() == "cpu" else "mjx"
 
 
-def make(name: str, stochastic: bool = False, engine: str = "auto", goal_obs: bool = False):
+def make(name: str, *, stochastic: bool = False, engine: str = "auto", goal_obs: bool = False):
     """The environment of a Fetch task space (pickandplace | pickandplace2): on MJX (`engine="mjx"`,
     for accelerators), on MuJoCo's C engine through a host callback (`engine="c"`, for CPUs), or
     whichever suits the default JAX backend (`engine="auto"`).

@@ -27,7 +27,7 @@ class FetchEnv:
 
     engine = "mjx"
 
-    def __init__(self, name: str = "pickandplace", stochastic: bool = False, goal_obs: bool = False):
+    def __init__(self, name: str = "pickandplace", *, stochastic: bool = False, goal_obs: bool = False):
         self.core = C.core_for(name, goal_obs=goal_obs)
         self.task_space = self.core.task_space
         self.stochastic = bool(stochastic)

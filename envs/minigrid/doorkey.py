@@ -41,7 +41,7 @@ def doorkey_task_space(size: int) -> TaskSpace:
 
 
 class DoorKey(MiniGridEnv):
-    def __init__(self, size: int = 16, stochastic: bool = False, max_steps: int | None = None):
+    def __init__(self, *, size: int = 16, stochastic: bool = False, max_steps: int | None = None):
         if not isinstance(size, int) or not 5 <= size <= 16:
             raise ValueError(f"DoorKey size must be an int in 5..16, got {size!r}")
         self.size = self.width = self.height = size

@@ -34,7 +34,7 @@ class DroneSupplier(MiniGridEnv):
     boxes_pickable = False
     success_rule = "mission_door"
 
-    def __init__(self, stochastic: bool = False, max_steps: int | None = None):
+    def __init__(self, *, stochastic: bool = False, max_steps: int | None = None):
         lay = self.layout = load_layout()
         self.width = self.height = lay.size
         self.max_steps = lay.max_steps

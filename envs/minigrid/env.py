@@ -34,7 +34,7 @@ class MiniGridEnv:
     #: door of colour task.door_color open
     success_rule: str = "goal"
 
-    def __init__(self, stochastic: bool = False, max_steps: int | None = None):
+    def __init__(self, *, stochastic: bool = False, max_steps: int | None = None):
         if max_steps is not None:
             if int(max_steps) < 1:
                 raise ValueError(f"max_steps must be >= 1, got {max_steps}")

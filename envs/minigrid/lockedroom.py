@@ -47,7 +47,7 @@ class LockedRoom(MiniGridEnv):
     width = height = SIZE
     max_steps = 10 * SIZE  # minigrid's default, the paper's 190
 
-    def __init__(self, stochastic: bool = False, max_steps: int | None = None):
+    def __init__(self, *, stochastic: bool = False, max_steps: int | None = None):
         self._base, self._tops, self._doors, (self._lwall, self._rwall) = room_layout(SIZE)
         # interior of a room of size (lwall + 1, size // 3 + 1): minigrid's rand_pos bounds
         self._room_w, self._room_h = self._lwall + 1, SIZE // 3 + 1

@@ -134,7 +134,7 @@ def make_base_env(task):
     if task == "doorkey":  # until envs.registry lands
         from envs.minigrid.doorkey import DoorKey
 
-        return DoorKey(16)
+        return DoorKey(size=16)
     from envs.minigrid.lockedroom import LockedRoom
 
     return LockedRoom()
