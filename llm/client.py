@@ -177,9 +177,12 @@ class OpenAIChatClient:
                 errors.append(str(e))
                 continue
             return dataclasses.replace(reply, seconds=time.monotonic() - t0)
-        raise LLMUnavailableError(
+        # one bounded line however many attempts: each distinct error once, with its count
+        counts = {e: errors.count(e) for e in errors}
+        summary = "; ".join(e if n == 1 else f"{e} ({n} times)" for e, n in counts.items())
+        raise LLMUnavailableError(_short(
             f"no answer from {self.settings.base_url or 'the OpenAI API'} (model {self.model}) after "
-            f"{self.max_retries + 1} attempt(s): " + "; ".join(errors))
+            f"{self.max_retries + 1} attempt(s): {summary}", 480))
 
     def _call(self, request: ChatRequest) -> ChatReply:
         o = self._openai
@@ -206,11 +209,21 @@ class OpenAIChatClient:
             raise LLMRequestError(f"the server refused the request: HTTP {code}: {detail}") from None
         except o.APIResponseValidationError as e:
             raise _Retryable(f"malformed response ({_short(str(e))})") from None
+        except ValueError as e:  # the SDK parses the body itself: an HTTP 200 whose body is not JSON
+            raise _Retryable(f"HTTP 200 whose body is not JSON ({_short(str(e), 100)})") from None
+        if isinstance(resp, (str, bytes)):  # a body the SDK could not read as an object (text/html)
+            raise _Retryable(f"HTTP 200 whose body is not a chat completion: {_short(repr(resp), 100)}")
         choices = getattr(resp, "choices", None) or []
+        if not isinstance(choices, list):
+            raise _Retryable(f"malformed response: choices is {type(choices).__name__}, not a list")
         if not choices:
             raise _Retryable("response without choices")
-        msg = choices[0].message
-        content = (getattr(msg, "content", None) or "") if msg is not None else ""
+        msg = getattr(choices[0], "message", None)
+        if msg is None:
+            raise _Retryable("malformed response: a choice without a message")
+        content = getattr(msg, "content", None) or ""
+        if not isinstance(content, str):
+            raise _Retryable(f"malformed response: message content is {type(content).__name__}, not text")
         return ChatReply(content=content, model=getattr(resp, "model", None) or self.model,
                          finish_reason=getattr(choices[0], "finish_reason", None))
 

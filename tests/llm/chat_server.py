@@ -6,6 +6,8 @@ JSON body, answered by a `chat.completion` object. Each script step is one of
     {"status": 500}                   an HTTP error (JSON error body)
     {"sleep": 1.0, "content": "x"}    answer late (the client's timeout fires first)
     {"no_choices": True}              a 200 answer without choices
+    {"raw": b"<html>", "status": 200}  these bytes as the body (content_type: application/json)
+    {"body": {...}}                   this JSON object as the 200 body, whatever it holds
     callable(body) -> step            decide from the request (e.g. check what it carries)
 Every request body is kept in `requests`; a request after the script ends gets HTTP 500 with
 "script exhausted" and is counted in `exhausted` so tests notice.
@@ -49,6 +51,11 @@ class ScriptedChatServer:
                     step = {"content": step}
                 if "sleep" in step:
                     time.sleep(step["sleep"])
+                if "raw" in step:
+                    return self._send_raw(step.get("status", 200), step["raw"],
+                                          step.get("content_type", "application/json"))
+                if "body" in step:
+                    return self._send(200, step["body"])
                 if "status" in step:
                     return self._send(step["status"], {"error": {"message": f"scripted HTTP {step['status']}"}})
                 choices = [] if step.get("no_choices") else [{
@@ -59,10 +66,12 @@ class ScriptedChatServer:
                                  "usage": {"prompt_tokens": 0, "completion_tokens": 0, "total_tokens": 0}})
 
             def _send(self, code, obj):
-                data = json.dumps(obj).encode()
+                self._send_raw(code, json.dumps(obj).encode(), "application/json")
+
+            def _send_raw(self, code, data, content_type):
                 try:
                     self.send_response(code)
-                    self.send_header("Content-Type", "application/json")
+                    self.send_header("Content-Type", content_type)
                     self.send_header("Content-Length", str(len(data)))
                     self.end_headers()
                     self.wfile.write(data)
