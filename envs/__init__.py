@@ -2,6 +2,7 @@
 
 import envs.fetch  # noqa: F401
 import envs.minigrid  # noqa: F401
+from envs.checked import checked  # noqa: F401
 from envs.registry import make  # noqa: F401
 from mrbt_jax import schema as _schema
 
