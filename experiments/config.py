@@ -43,11 +43,14 @@ DEFAULTS: dict[str, Any] = {
     "mesh": "auto",  # auto | runs | data | runs=R,data=D: which axis the devices split
     "distributed": False,  # call jax.distributed.initialize() first (multi-host; one process per host)
     "logger": "none",  # none | tensorboard (<run>/tb event files) | wandb (offline by default): experiments.loggers
+    # GPU: deterministic XLA kernels and no autotuning, so that the same command on the same card
+    # gives the same metrics (CPU runs are bit-identical either way); experiments/reproducibility.py
+    "reproducible": False,
 }
 
 ABLATION_CHOICES = ("task", "procedure", "rbt", "mrbt", "all")
 #: keys that are true or false; YAML reads yes/no/on/off as such, anything else is refused, not coerced
-BOOL_KEYS = ("stochastic", "eval_greedy", "progress", "distributed")
+BOOL_KEYS = ("stochastic", "eval_greedy", "progress", "distributed", "reproducible")
 #: keys that are text (or unset); a number or list there is a mistake, not a name
 TEXT_KEYS = ("env", "spec", "out", "name", "mesh", "resume", "preset", "ablation", "logger")
 LOGGER_CHOICES = ("none", "tensorboard", "wandb")

@@ -32,7 +32,7 @@ import jax
 import numpy as np
 import yaml
 
-from experiments import checkpoint
+from experiments import checkpoint, reproducibility
 from experiments import run_outputs as outputs
 from experiments.config import DEFAULTS, ConfigError, read_run_config, resolve_config
 from experiments.study import build_study, default_seeds, run_dir_name
@@ -86,8 +86,10 @@ def prepare(argv: list[str]):
         saved = read_run_config(run_dir)
         cfg = {**DEFAULTS, **saved["config"], "resume": str(run_dir),
                **{k: cfg[k] for k in allowed - {"resume"}}}
+        reproducibility.request(cfg["reproducible"])
         start_runtime(cfg)
         return cfg, int(saved["seeds"]), run_dir
+    reproducibility.request(cfg["reproducible"])
     start_runtime(cfg)
     seeds = default_seeds(cfg)
     run_dir = Path(cfg["out"]) / (cfg["name"] or run_dir_name(cfg))
@@ -117,7 +119,8 @@ def main(argv: list[str] | None = None) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     resolved = {"config": {k: v for k, v in cfg.items() if k != "resume"}, "seeds": seeds, "device": device,
                 "ablations": list(study.ablations), "ppo": dataclasses.asdict(pcfg), "spec": study.spec_path,
-                "jax": jax.__version__, "placement": placement, "engine": getattr(study.base_env, "engine", None)}
+                "jax": jax.__version__, "placement": placement, "engine": getattr(study.base_env, "engine", None),
+                "bit_identical": reproducibility.bit_identical(jax.default_backend())}
     if cfg["resume"] is None and primary:
         (run_dir / "config.yaml").write_text(yaml.safe_dump(resolved, sort_keys=False))
     print(f"run folder {run_dir}  device {device}  ablations {','.join(study.ablations)}  seeds {seeds}  "
@@ -205,7 +208,8 @@ def main(argv: list[str] | None = None) -> Path:
     eval_s = time.perf_counter() - t0
     if not primary:
         return run_dir
-    timings = {"device": device, "placement": placement, "eval_s": eval_s, **run_timings()}
+    timings = {"device": device, "placement": placement, "eval_s": eval_s, **run_timings(),
+               "bit_identical": reproducibility.bit_identical(jax.default_backend())}
     summary = outputs.write_run_outputs(run_dir, cfg, study, metrics, ev, timings)
 
     print(json.dumps(summary, indent=2))

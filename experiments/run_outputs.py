@@ -100,6 +100,7 @@ def write_run_outputs(run_dir: Path, cfg: dict, study, metrics: dict, ev: dict, 
                "env_steps_per_s": round(timings["steps_trained"] / train_s, 1) if train_s else None,
                "eval_s": round(timings["eval_s"], 2), "wall_s": round(timings["wall_s"], 2),
                "commands": timings.get("commands", 1), "timings_complete": timings.get("complete", True),
+               "bit_identical": timings.get("bit_identical"),
                "last_windows_success": last_success(metrics, labels, study.ablations),
                "final_eval_success": {a: v["mean"] for a, v in final["per_ablation"].items()},
                # first window where the seed-mean success rate (10-window pooled, >= num_envs ended
