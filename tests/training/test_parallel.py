@@ -89,7 +89,7 @@ def test_bad_arguments(tmp_path):
     jobs = _jobs(tmp_path, ["a config=lockedroom"])
     with pytest.raises(UsageError, match="no such file"):
         main([f"jobs={tmp_path / 'missing.txt'}"])
-    for arg, message in (("time_limit=nan", "time_limit=nan: a number of seconds > 0"),
+    for arg, message in (("time_limit=nan", "time_limit must be a finite number"),
                          ("time_limit=-1", "time_limit=-1"), ("prune=all", "prune"),
                          ("cores=0", "cores"), ("cores=100000", "usable cores"),
                          ("status_every=0", "status_every"), ("colors=2", "unknown key"),
