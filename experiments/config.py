@@ -68,6 +68,23 @@ def valid_keys() -> list[str]:
     return keys + [f"ppo.{f}" for f in _ppo_fields()] + ["env_kwargs.<name>"]
 
 
+def keys_listing(key: str | None = None) -> str:
+    """The valid keys for an error about `key`, short enough for one line: the ppo. fields for a
+    ppo. key, else the top-level keys (ppo. and env_kwargs. as one entry each)."""
+    if key is not None and key.startswith("ppo."):
+        return "valid keys: " + ", ".join(f"ppo.{f}" for f in _ppo_fields())
+    top = [k for k in DEFAULTS if k not in ("ppo", "env_kwargs")]
+    return "valid keys: " + ", ".join(top + ["ppo.<PPOConfig field>", "env_kwargs.<name>"])
+
+
+def _unknown_key(origin: str, key: str, hint: str = "") -> ConfigError:
+    import difflib
+
+    close = difflib.get_close_matches(str(key), valid_keys(), n=1) if isinstance(key, str) else []
+    mean = f" (did you mean {close[0]!r}?)" if close and not hint else ""
+    return ConfigError(f"{origin}: unknown key {quote(key)}{hint}{mean}; {keys_listing(str(key))}")
+
+
 def _parse_value(text: str):
     for number in (int, float):  # YAML 1.1 reads "1e-3" as a string
         try:
@@ -83,7 +100,7 @@ def _parse_value(text: str):
 def _set(cfg: dict, key: str, value, origin: str):
     parts = key.split(".")
     if parts[0] not in DEFAULTS:
-        raise ConfigError(f"{origin}: unknown key {quote(key)}; valid keys: {', '.join(valid_keys())}")
+        raise _unknown_key(origin, key)
     if len(parts) == 1:
         if parts[0] in ("ppo", "env_kwargs"):
             if not isinstance(value, dict):
@@ -94,10 +111,10 @@ def _set(cfg: dict, key: str, value, origin: str):
         cfg[key] = value
         return
     if len(parts) != 2 or parts[0] not in ("ppo", "env_kwargs"):
-        raise ConfigError(f"{origin}: unknown key {quote(key)}; valid keys: {', '.join(valid_keys())}")
+        raise _unknown_key(origin, key)
     if parts[0] == "ppo" and parts[1] not in _ppo_fields():
         hint = " (set total_steps at the top level)" if parts[1] == "total_steps" else ""
-        raise ConfigError(f"{origin}: unknown key {quote(key)}{hint}; valid keys: {', '.join(valid_keys())}")
+        raise _unknown_key(origin, key, hint)
     cfg[parts[0]][parts[1]] = value
 
 
@@ -146,7 +163,7 @@ def parse_overrides(argv: list[str]) -> list[tuple[str, Any]]:
     try:
         pairs = key_value_pairs(argv)
     except UsageError as e:
-        raise ConfigError(f"{e.message}; valid keys: {', '.join(valid_keys())}") from None
+        raise ConfigError(f"{e.message}; {keys_listing()}") from None
     return [(k, _parse_value(v)) for k, v in pairs]
 
 

@@ -906,7 +906,7 @@ def run(args: dict[str, str]) -> None:
     if "add" in args:
         paths = [Path(p) for p in args["add"].split(",") if p]
         if not paths:
-            raise ReportError(f"add= names no run folder\n{USAGE}")
+            raise ReportError("add= names no run folder; give add=<run folder>[,<run folder>...]")
         add_runs(data, paths, args.get("command"))
     if not {"figures", "tables", "docs"} & set(args):
         return

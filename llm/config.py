@@ -77,9 +77,25 @@ def _flatten(tree, prefix="") -> dict:
     return out
 
 
+def keys_listing(key: str | None = None) -> str:
+    """The valid keys, short enough for one line: sections as `llm.<key>`, and the keys of the
+    section that `key` names."""
+    top = [k for k in SCHEMA if "." not in k]
+    sections = list(dict.fromkeys(k.split(".")[0] for k in SCHEMA if "." in k))
+    out = "valid keys: " + ", ".join(top + [f"{s}.<key>" for s in sections])
+    section = key.split(".")[0] if key and "." in key else None
+    if section in sections:
+        out += f"; {section}. keys: " + ", ".join(k.split(".", 1)[1] for k in SCHEMA if k.startswith(section + "."))
+    return out
+
+
 def _set(flat: dict, key: str, value, origin: str) -> None:
     if key not in SCHEMA:
-        raise ConfigError(f"{origin}: unknown key {key!r}; valid keys: {', '.join(SCHEMA)}")
+        import difflib
+
+        close = difflib.get_close_matches(key, list(SCHEMA), n=1)
+        mean = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ConfigError(f"{origin}: unknown key {quote(key)}{mean}; {keys_listing(key)}")
     types = SCHEMA[key][1]
     if isinstance(value, bool) and bool not in types:
         raise ConfigError(f"{origin}: {key} must be {_type_names(types)}, got a boolean")
@@ -103,7 +119,7 @@ def load_config(args: list[str]) -> dict:
     try:
         pairs = key_value_pairs(args)
     except UsageError as e:
-        raise ConfigError(f"{e.message}; valid keys: config, {', '.join(SCHEMA)}") from None
+        raise ConfigError(f"{e.message}; config=<name>, {keys_listing()}") from None
     for k, v in pairs:
         if k == "config":
             name = v

@@ -92,7 +92,7 @@ class FormulaError(ValueError):
         where = f"column {self.pos[1] + 1}: " if self.pos else ""
         src = " ".join(self.source.split())
         src = src if len(src) <= 120 else src[:117] + "..."
-        out = f"{where}{self.message} in `{src}`" + (f"; hint: {self.hint}" if self.hint else "")
+        out = f"{where}{self.message}" + (f" in `{src}`" if src else "") + (f"; hint: {self.hint}" if self.hint else "")
         return out if len(out) <= limit else out[: limit - 3] + "..."
 
 
@@ -144,8 +144,8 @@ def _refuse_non_ascii(text: str) -> None:
         name = unicodedata.name(ch, "unnamed")
         hint = (f"retype it as {folded!r} in ASCII" if folded.isascii() and folded != word
                 else "formulas are written in ASCII: predicates, constants and operators")
-        raise FormulaError(f"non-ASCII character {ch!r} (U+{ord(ch):04X} {name}) in {word or ch!r}",
-                           text, (1, i), hint)
+        within = f" in the name {word!r}" if word and word != ch else ""
+        raise FormulaError(f"non-ASCII character {ch!r} (U+{ord(ch):04X} {name}){within}", text, (1, i), hint)
 
 
 class _Checker:

@@ -68,7 +68,7 @@ def test_nothing_configured_is_a_clear_error(tmp_path, clean_env, capsys):
 
 
 def test_config_errors_name_the_key():
-    with pytest.raises(ConfigError, match="unknown key 'llm.temprature'; valid keys: task_space"):
+    with pytest.raises(ConfigError, match="unknown key 'llm.temprature' .*; valid keys: task_space"):
         load_config(["config=lockedroom", "llm.temprature=0"])
     with pytest.raises(ConfigError, match="llm.max_retries must be an integer, got 'many'"):
         load_config(["config=lockedroom", "llm.max_retries=many"])
