@@ -22,6 +22,8 @@ from collections import defaultdict, deque
 from llm.client import ChatClient, ChatReply, ChatRequest, LLMError
 
 FORMAT = "mrbt-llm-transcript/1"
+#: the largest transcript read (the shipped LockedRoom one is 0.15 MB)
+TRANSCRIPT_MAX_BYTES = 50_000_000
 
 
 class TranscriptError(LLMError):
@@ -66,10 +68,13 @@ def load_transcript(path: str | pathlib.Path) -> dict:
     path = pathlib.Path(path)
     if not path.is_file():
         raise TranscriptError(f"transcript {path} not found")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise TranscriptError(f"transcript {path} is not valid JSON: {e}") from None
+    from mrbt_jax.safe_yaml import InputFileError, load_json_text, read_text_file
+
+    try:  # transcripts hold whole prompts and replies: a larger limit than config files
+        data = load_json_text(read_text_file(path, "transcript", TRANSCRIPT_MAX_BYTES), f"transcript {path}",
+                              TRANSCRIPT_MAX_BYTES)
+    except InputFileError as e:
+        raise TranscriptError(str(e)) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise TranscriptError(f"transcript {path}: expected format {FORMAT!r}, got {got!r}")

@@ -15,6 +15,7 @@ naming the file, and where it is, the line or byte offset.
 from __future__ import annotations
 
 import json
+import re
 import reprlib
 from pathlib import Path
 from typing import Any
@@ -150,10 +151,18 @@ def _yaml_message(e: yaml.YAMLError) -> str:
     return one_line(f"invalid YAML at {_where(mark)}: {problem}" if mark is not None else f"invalid YAML: {problem}")
 
 
-def load_yaml_text(text: str, origin: str = "<text>") -> Any:
+def _too_long(text: str, origin: str, max_bytes: int) -> None:
+    if len(text) > max_bytes:
+        raise InputFileError(f"{origin}: {len(text)} characters; at most {max_bytes} ({_mb(max_bytes)}) are read")
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:g} MB"
+
+
+def load_yaml_text(text: str, origin: str = "<text>", max_bytes: int = MAX_BYTES) -> Any:
     """One YAML document from `text`, with the limits of this module; `origin` names it in errors."""
-    if len(text) > MAX_BYTES:
-        raise InputFileError(f"{origin}: {len(text)} characters; at most {MAX_BYTES} (1 MB) are read")
+    _too_long(text, origin, max_bytes)
     loader = None
     try:
         loader = _LimitedLoader(text, origin)
@@ -188,11 +197,12 @@ def _json_constant(origin: str):
     return refuse
 
 
-def load_json_text(text: str, origin: str = "<text>") -> Any:
-    if len(text) > MAX_BYTES:
-        raise InputFileError(f"{origin}: {len(text)} characters; at most {MAX_BYTES} (1 MB) are read")
+def load_json_text(text: str, origin: str = "<text>", max_bytes: int = MAX_BYTES) -> Any:
+    _too_long(text, origin, max_bytes)
     depth = max_depth = 0
-    for ch in text:  # the decoder recurses per level; count brackets first (strings may inflate it: harmless)
+    # the decoder recurses per level: count the brackets outside strings first
+    brackets = re.sub(r"[^\[\]{}]+", "", re.sub(r'"(?:[^"\\]|\\.)*"', "", text))
+    for ch in brackets:
         if ch in "[{":
             depth += 1
             max_depth = max(max_depth, depth)
@@ -208,8 +218,8 @@ def load_json_text(text: str, origin: str = "<text>") -> Any:
         raise InputFileError(f"{origin}: nested too deeply to read") from None
 
 
-def read_text_file(path: str | Path, what: str = "file") -> str:
-    """The text of an input file: it must exist, be a regular file, at most MAX_BYTES, UTF-8."""
+def read_text_file(path: str | Path, what: str = "file", max_bytes: int = MAX_BYTES) -> str:
+    """The text of an input file: it must exist, be a regular file, at most `max_bytes`, UTF-8."""
     path = Path(path)
     if path.is_dir():
         raise InputFileError(f"{what} {path} is a directory; give a file")
@@ -217,14 +227,14 @@ def read_text_file(path: str | Path, what: str = "file") -> str:
         raise InputFileError(f"{what} not found: {path}")
     try:
         size = path.stat().st_size
-        if size > MAX_BYTES:
-            raise InputFileError(f"{what} {path}: {size} bytes; at most {MAX_BYTES} (1 MB) are read")
+        if size > max_bytes:
+            raise InputFileError(f"{what} {path}: {size} bytes; at most {max_bytes} ({_mb(max_bytes)}) are read")
         with open(path, "rb") as f:
-            raw = f.read(MAX_BYTES + 1)
+            raw = f.read(max_bytes + 1)
     except OSError as e:
         raise InputFileError(f"{what} {path}: cannot read: {e.strerror or e}") from None
-    if len(raw) > MAX_BYTES:  # a file that grew, or a device without a size
-        raise InputFileError(f"{what} {path}: more than {MAX_BYTES} bytes (1 MB); at most that is read")
+    if len(raw) > max_bytes:  # a file that grew, or a device without a size
+        raise InputFileError(f"{what} {path}: more than {max_bytes} bytes ({_mb(max_bytes)}); at most that is read")
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
@@ -232,9 +242,10 @@ def read_text_file(path: str | Path, what: str = "file") -> str:
                              f"({e.reason})") from None
 
 
-def read_data_file(path: str | Path, what: str = "file") -> Any:
+def read_data_file(path: str | Path, what: str = "file", max_bytes: int = MAX_BYTES) -> Any:
     """A YAML file (JSON when the name ends in .json) as Python data, with every limit above."""
     path = Path(path)
-    text = read_text_file(path, what)
+    text = read_text_file(path, what, max_bytes)
     origin = f"{what} {path}"
-    return load_json_text(text, origin) if path.suffix == ".json" else load_yaml_text(text, origin)
+    return (load_json_text(text, origin, max_bytes) if path.suffix == ".json"
+            else load_yaml_text(text, origin, max_bytes))

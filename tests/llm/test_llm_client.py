@@ -158,7 +158,7 @@ def test_broken_transcripts_fail_loudly(tmp_path):
         ReplayClient(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(TranscriptError, match="not valid JSON"):
+    with pytest.raises(TranscriptError, match="invalid JSON at line"):
         ReplayClient(bad)
     bad.write_text(json.dumps({"format": "other"}))
     with pytest.raises(TranscriptError, match="expected format"):
