@@ -289,6 +289,8 @@ CLI = [
     ("verify config unknown", "verify", ["config=doorkeys"], 2, r"no spec file, shipped spec or experiment config named"),
     ("verify config a directory", "verify", ["config={tmp}"], 2, r"no spec file, shipped spec or experiment config"),
     ("verify spec invalid YAML", "verify", ["spec={tmp}/invalid.yaml"], 2, r"invalid YAML at line 2"),
+    ("verify config invalid YAML", "verify", ["config={tmp}/invalid.yaml"], 2, r"spec file .*invalid.yaml: invalid YAML"),
+    ("verify config alias bomb", "verify", ["config={tmp}/bomb.yaml"], 2, r"alias bomb"),
     ("verify spec alias bomb", "verify", ["spec={tmp}/bomb.yaml"], 2, r"alias bomb"),
     ("verify spec nested deep", "verify", ["spec={tmp}/deep.yaml"], 2, r"nested deeper than 64 levels"),
     ("verify spec invalid UTF-8", "verify", ["spec={tmp}/latin1.yaml"], 2, r"not UTF-8 text: byte 0xe9"),
@@ -415,7 +417,7 @@ HTTP = [
 def test_the_corpus_is_large_and_diverse():
     sizes = {"spec files": len(SPEC_FILES), "formulas": len(FORMULAS), "experiment configs": len(XCONFIGS),
              "LLM configs": len(LLM_CONFIGS), "command lines": len(CLI), "LLM replies": len(REPLIES),
-             "HTTP responses": len(HTTP)}
+             "HTTP responses": len(HTTP) + len(LLM_SERVER)}
     assert sum(sizes.values()) >= 150, sizes
     assert min(sizes.values()) >= 10, sizes
     for group in (SPEC_FILES, FORMULAS, XCONFIGS, LLM_CONFIGS, CLI, REPLIES, HTTP):
@@ -571,3 +573,27 @@ def test_http_responses(case):
             client.complete(ChatRequest((("user", "hi"),)))
     assert server.exhausted == 0
     check_message(str(e.value), pattern, time.monotonic() - t0)
+
+
+# -- llm.generate end to end against a broken server: (id, scripted steps, pattern) ---------------
+LLM_SERVER = [
+    ("generate 200 HTML", [{"raw": b"<html>"}] * 2, r"error: LLMUnavailableError: .*HTTP 200 whose body is not JSON"),
+    ("generate 200 no choices", [{"no_choices": True}] * 2, r"response without choices \(2 times\)"),
+    ("generate 401", [{"status": 401}], r"error: LLMRequestError: the server refused the request: HTTP 401"),
+]
+
+
+@pytest.mark.parametrize("case", LLM_SERVER, ids=[c[0] for c in LLM_SERVER])
+def test_llm_generate_against_a_broken_server(tmp_path, monkeypatch, case):
+    _, steps, pattern = case
+    monkeypatch.setenv("OPENAI_API_KEY", "test-key")
+    out, err = io.StringIO(), io.StringIO()
+    t0 = time.monotonic()
+    with ScriptedChatServer(list(steps)) as server, contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = cli.run(generate_cli.main, ["task_space=doorkey", f"llm.base_url={server.base_url}", "llm.model=m",
+                                           f"llm.max_retries={len(steps) - 1}", "llm.backoff_s=0",
+                                           "verify.enabled=false", f"out={tmp_path}"])
+    lines = [line for line in err.getvalue().splitlines() if line.strip()]  # progress goes to stderr too
+    errors = [line for line in lines if line.startswith("error: ")]
+    assert code == 2 and errors == lines[-1:], err.getvalue()[-600:]
+    check_message(errors[0], pattern, time.monotonic() - t0)
