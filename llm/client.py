@@ -152,6 +152,8 @@ class OpenAIChatClient:
             raise LLMConfigError(f"llm.timeout_s must be positive, got {timeout_s}")
         if max_retries < 0:
             raise LLMConfigError(f"llm.max_retries must be >= 0, got {max_retries}")
+        if backoff_s < 0:  # time.sleep refuses a negative delay, at the first retry
+            raise LLMConfigError(f"llm.backoff_s must be >= 0, got {backoff_s}")
         self._openai = openai
         self.settings = settings
         self.model = settings.model

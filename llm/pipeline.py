@@ -53,6 +53,11 @@ class LoopSettings:
             raise ValueError(f"pipeline.max_corrections must be >= 0, got {self.max_corrections}")
         if self.max_rounds < 1:
             raise ValueError(f"pipeline.max_rounds must be >= 1, got {self.max_rounds}")
+        # the range the OpenAI API accepts; a server would refuse the first request otherwise
+        if self.temperature is not None and not 0 <= self.temperature <= 2:
+            raise ValueError(f"pipeline.temperature must be in [0, 2] or null, got {self.temperature}")
+        if self.max_tokens is not None and self.max_tokens < 1:
+            raise ValueError(f"pipeline.max_tokens must be >= 1 or null, got {self.max_tokens}")
         for name, allowed in (("completion_checks", COMPLETION_SPECS), ("proximity_checks", PROXIMITY_SPECS)):
             bad = [c for c in getattr(self, name) if c not in allowed]
             if bad:

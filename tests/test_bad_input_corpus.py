@@ -259,6 +259,8 @@ LLM_CONFIGS = [
 # -- command lines: (id, tool, argv, exit status, pattern); {tmp} is a scratch folder ---------------
 V = [f"spec={DOORKEY}"]
 R = ["config=doorkey", "out={tmp}/runs", "progress=false"]
+#: a live LLM configuration whose server is never reached (the errors come first)
+LLM_LIVE = ["task_space=doorkey", "llm.base_url=http://127.0.0.1:9/v1", "llm.model=m", "out={tmp}/llm"]
 CLI = [
     # verify.run
     ("verify only=bogus", "verify", V + ["only=bogus"], 2, r"unknown specification 'bogus'; known: completion_correctness"),
@@ -346,6 +348,18 @@ CLI = [
     ("llm value alias bomb", "llm", ["task_space=doorkey", "out=" + billion_laughs()], 2, r"alias bomb"),
     ("llm value duplicate key", "llm", ["task_space=doorkey", "out={a: 1, a: 2}"], 2, r"duplicate key 'a'"),
     ("llm no task space", "llm", [], 2, r"no task space: give config=<name>"),
+    ("llm temperature -5", "llm", ["task_space=doorkey", "pipeline.temperature=-5"], 2,
+     r"pipeline.temperature must be in \[0, 2\] or null, got -5"),
+    ("llm max_tokens 0", "llm", ["task_space=doorkey", "pipeline.max_tokens=0"], 2, r"pipeline.max_tokens must be >= 1"),
+    ("llm backoff negative", "llm", LLM_LIVE + ["llm.backoff_s=-1"], 2, r"llm.backoff_s must be >= 0, got -1"),
+    ("llm max_rounds 0", "llm", ["task_space=doorkey", "pipeline.max_rounds=0"], 2, r"pipeline.max_rounds must be >= 1"),
+    ("llm unknown check", "llm", ["task_space=doorkey", "pipeline.completion_checks=[bogus]"], 2,
+     r"unknown check\(s\) \['bogus'\]; valid: \['completion_correctness'"),
+    ("llm verify horizon 1", "llm", LLM_LIVE + ["verify.horizon=1"], 2, r"verify settings: horizon must be >= 2"),
+    ("llm prompt version", "llm", ["task_space=doorkey", "pipeline.prompt_version=v9"], 2,
+     r"prompt versions available: v1"),
+    ("llm replay transcript not JSON", "llm", ["task_space=doorkey", "llm.mode=replay", "llm.transcript={tmp}/bomb.yaml"],
+     2, r"transcript .*bomb.yaml: invalid JSON at line 1"),
     ("llm not key=value", "llm", ["doorkey"], 2, r"argument 'doorkey' is not key=value"),
     ("llm unknown task space", "llm", ["task_space=doorkeys", "llm.mode=replay"], 2, r"doorkeys"),
     # experiments.evaluate
