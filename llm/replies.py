@@ -219,9 +219,15 @@ def _mask(value, key: str, space: TaskSpace, problems: list[str]) -> list[str]:
         if not isinstance(v, str):
             problems.append(f"{key}[{i}] must be an action name, got {_json_type(v)}")
         elif v not in actions:
-            low = v.strip().lower()
-            hint = f" (did you mean {low!r}?)" if low in actions else ""
-            problems.append(f"{key}[{i}] is the unknown action {v!r}{hint}; valid actions: {valid}")
+            import unicodedata
+
+            from mrbt_jax.safe_yaml import quote
+
+            # NFKC folds lookalikes (fullwidth letters) into the ASCII name they imitate
+            low = unicodedata.normalize("NFKC", v).strip().lower()
+            lookalike = " written with non-ASCII characters" if not v.isascii() else ""
+            hint = f" (did you mean {low!r}{lookalike}?)" if low in actions else ""
+            problems.append(f"{key}[{i}] is the unknown action {quote(v)}{hint}; valid actions: {valid}")
         elif v in names:
             problems.append(f"{key}[{i}] repeats the action {v!r}")
         else:
