@@ -3,6 +3,7 @@
     python -m experiments.transfer run=<run folder> [episodes=100] [settings=deterministic,stochastic]
         [masks=paper|mrbt|none] [greedy=false] [seed=0] [time_limit=600] [wind=3.0] [winds=0,2,4,6]
         [gif=true] [gif_run=<run index>] [layout=<drone_supplier.json>] [out=<folder>] [expert=false]
+        [workers=1]
 
 Every ablation and seed of the run folder is deployed (envs/quadrotor/deploy.py) for `episodes`
 episodes per setting: `deterministic` (no wind, no sensor noise, no key drop) and `stochastic`
@@ -14,6 +15,8 @@ masks=none to none. expert=true adds a row flown by the scripted grid planner of
 envs/quadrotor/expert.py (not a policy of the run): the ceiling that the flight itself leaves,
 since that planner always succeeds on the grid. Episode keys depend on the seed and the
 setting, not the ablation, so all ablations of a seed fly the same missions and door layouts.
+`workers=N` flies the (setting, run) batches in N processes (each loads the run folder once);
+the results equal those of one process, since every batch has its own keys.
 
 Writes <out>/transfer.json, <out>/transfer.md (success, collisions, limits, mean flight time per
 seed and mean over seeds, beside the paper's AirSim numbers), <out>/transfer_wind.png (success
@@ -35,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 KEYS = {"run", "episodes", "settings", "masks", "greedy", "seed", "time_limit", "wind", "winds", "gif",
-        "gif_run", "layout", "out", "expert"}
+        "gif_run", "layout", "out", "expert", "workers"}
 SETTINGS = ("deterministic", "stochastic")
 MASKS = ("paper", "mrbt", "none")
 DROP_PROB = 0.05
@@ -43,7 +46,7 @@ DROP_PROB = 0.05
 PAPER = {"task": (0.00, 0.00), "procedure": (0.05, 0.57), "rbt": (0.94, 0.45), "mrbt": (0.97, 0.94)}
 USAGE = ("usage: python -m experiments.transfer run=<folder> [episodes=100] [settings=deterministic,stochastic] "
          "[masks=paper|mrbt|none] [greedy=false] [seed=0] [time_limit=600] [wind=3.0] [winds=0,2,4] [gif=true] "
-         "[gif_run=<i>] [layout=<json>] [out=<folder>] [expert=false]")
+         "[gif_run=<i>] [layout=<json>] [out=<folder>] [expert=false] [workers=1]")
 
 
 class BadInput(Exception):
@@ -76,7 +79,7 @@ def parse_args(argv) -> dict:
         raise BadInput(USAGE + (f"; unknown keys: {', '.join(sorted(unknown))}" if unknown else "; run= is required"))
     a = {"episodes": 100, "settings": list(SETTINGS), "masks": "paper", "greedy": False, "seed": 0,
          "time_limit": 600.0, "wind": 3.0, "winds": [], "gif": True, "gif_run": None, "layout": None, "out": None,
-         "expert": False,
+         "expert": False, "workers": 1,
          **args}
     a["settings"] = _list(a["settings"])
     if not a["settings"] or any(s not in SETTINGS for s in a["settings"]):
@@ -86,6 +89,7 @@ def parse_args(argv) -> dict:
     except ValueError:
         raise BadInput(f"winds={args['winds']!r}: a comma list of wind strengths in m/s") from None
     checks = {"episodes": (lambda v: _is_int(v) and v > 0, "a positive int"), "seed": (_is_int, "an int"),
+              "workers": (lambda v: _is_int(v) and v > 0, "a positive int"),
               "greedy": (lambda v: isinstance(v, bool), "true or false"),
               "gif": (lambda v: isinstance(v, bool), "true or false"),
               "expert": (lambda v: isinstance(v, bool), "true or false"),
@@ -273,21 +277,83 @@ def main(argv=None):
     return run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels)
 
 
-def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels):
-    import jax
-
-    from envs.minigrid.dronesupplier import DroneSupplier
-    from envs.quadrotor.deploy import OUTCOMES, Deployment, summarize
+def flight_settings(args):
     from envs.quadrotor.flight import DETERMINISTIC, STOCHASTIC
+
+    settings = [(s, STOCHASTIC.scaled_wind(args["wind"]) if s == "stochastic" else DETERMINISTIC,
+                 DROP_PROB if s == "stochastic" else 0.0) for s in args["settings"]]
+    return settings + [(f"stochastic wind={w:g}", STOCHASTIC.scaled_wind(w), DROP_PROB) for w in args["winds"]]
+
+
+class Flights:
+    """What one process needs to fly batches of a run folder: the deployment and the policies."""
+
+    def __init__(self, args, run_dir, world, study, rs, spec):
+        from envs.minigrid.dronesupplier import DroneSupplier
+        from envs.quadrotor.deploy import Deployment
+
+        self.args, self.rs, self.labels = args, rs, study.run_labels()
+        self.settings = flight_settings(args)
+        base = DroneSupplier(**study.cfg.get("env_kwargs", {}))
+        self.dep = Deployment(study.trainer, spec, world=world, base_env=base, greedy=args["greedy"],
+                              time_limit=float(args["time_limit"]))
+
+    def fly(self, si: int, i: int | None, want_trace: bool = False) -> dict:
+        """Batch `args['episodes']` of setting si by run i (None: the scripted expert)."""
+        import jax
+
+        from envs.quadrotor.deploy import OUTCOMES, summarize
+
+        args = self.args
+        name, dist, drop = self.settings[si]
+        t0 = time.perf_counter()
+        if i is None:
+            from envs.quadrotor.expert import expert_policy
+
+            seed = self.labels[0][1]
+            k = args["seed"] + 300_000 + 1_000 * si + seed
+            out = self.dep.run(None, jax.random.key(k), args["episodes"], disturbance=dist, drop_prob=drop,
+                               masked=False, seed=k, host_policy=expert_policy)
+            ablation, masked = "expert", False
+        else:
+            ablation, seed = self.labels[i]
+            masked = args["masks"] == "mrbt" or (args["masks"] == "paper" and ablation in ("rbt", "mrbt"))
+            params = jax.tree_util.tree_map(lambda x: x[i], self.rs.params)
+            k = args["seed"] + 300_000 + 1_000 * si + seed  # the same episodes for every ablation of a seed
+            out = self.dep.run(params, jax.random.key(k), args["episodes"], disturbance=dist, drop_prob=drop,
+                               masked=masked, seed=k, trace_episode=0 if want_trace else None)
+        row = {"ablation": ablation, "seed": seed, "masked": masked, **summarize(out),
+               "wall_s": round(time.perf_counter() - t0, 2),
+               "outcome_counts": {o: int(np.sum(out["outcome"] == j)) for j, o in enumerate(OUTCOMES)}}
+        if i is not None:
+            print(f"{name:>24} {ablation:>9} seed {seed}: success {row['success']:.2f} collisions "
+                  f"{row['collisions']:.2f} flight {row['mean_flight_time_s']:.1f} s  ({row['wall_s']:.1f} s wall)",
+                  file=sys.stderr, flush=True)
+        trace = (out["trace"], OUTCOMES[int(out["outcome"][0])]) if want_trace else None
+        return {"row": row, "trace": trace}
+
+
+_WORKER: Flights | None = None
+
+
+def _start_worker(args, run_dir):
+    global _WORKER
+    saved, world = check_run_folder(run_dir, args["layout"])
+    study, rs, _, spec, _ = restore_study(run_dir, saved)
+    _WORKER = Flights(args, run_dir, world, study, rs, spec)
+
+
+def _fly_in_worker(task):
+    return _WORKER.fly(*task)
+
+
+def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels):
+    from envs.quadrotor.deploy import OUTCOMES
 
     out_dir = Path(args["out"]) if args["out"] else run_dir / "transfer"
     out_dir.mkdir(parents=True, exist_ok=True)
-    base = DroneSupplier(**study.cfg.get("env_kwargs", {}))
-    dep = Deployment(study.trainer, spec, world=world, base_env=base, greedy=args["greedy"],
-                     time_limit=float(args["time_limit"]))
-    settings = [(s, STOCHASTIC.scaled_wind(args["wind"]) if s == "stochastic" else DETERMINISTIC,
-                 DROP_PROB if s == "stochastic" else 0.0) for s in args["settings"]]
-    settings += [(f"stochastic wind={w:g}", STOCHASTIC.scaled_wind(w), DROP_PROB) for w in args["winds"]]
+    flights = Flights(args, run_dir, world, study, rs, spec)
+    settings = flights.settings
     gif_run = args["gif_run"]
     if gif_run is None:
         gif_run = next((i for i, (a, _) in enumerate(labels) if a == "mrbt"), 0)
@@ -295,36 +361,25 @@ def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels)
               "masks": args["masks"], "greedy": args["greedy"], "time_limit_s": float(args["time_limit"]),
               "cell_size_m": world.cell_size, "altitude_m": world.altitude, "outcomes": list(OUTCOMES),
               "paper": {a: {"deterministic": v[0], "stochastic": v[1]} for a, v in PAPER.items()}, "settings": {}}
+    tasks = [(si, i, bool(args["gif"] and si == 0 and i == gif_run))
+             for si in range(len(settings)) for i in [*range(len(labels)), *([None] if args["expert"] else [])]]
+    if args["workers"] > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: a forked JAX runtime is not safe to use
+        with ProcessPoolExecutor(args["workers"], mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_start_worker, initargs=(args, run_dir)) as pool:
+            flown = list(pool.map(_fly_in_worker, tasks))
+    else:
+        flown = [flights.fly(*t) for t in tasks]
     trace = None
     for si, (name, dist, drop) in enumerate(settings):
-        per_run = []
-        for i, (ablation, seed) in enumerate(labels):
-            masked = args["masks"] == "mrbt" or (args["masks"] == "paper" and ablation in ("rbt", "mrbt"))
-            params = jax.tree_util.tree_map(lambda x: x[i], rs.params)
-            k = args["seed"] + 300_000 + 1_000 * si + seed  # the same episodes for every ablation of a seed
-            want_trace = args["gif"] and si == 0 and i == gif_run
-            t0 = time.perf_counter()
-            out = dep.run(params, jax.random.key(k), args["episodes"], disturbance=dist, drop_prob=drop,
-                          masked=masked, seed=k, trace_episode=0 if want_trace else None)
-            row = {"ablation": ablation, "seed": seed, "masked": masked, **summarize(out),
-                   "wall_s": round(time.perf_counter() - t0, 2),
-                   "outcome_counts": {o: int(np.sum(out["outcome"] == j)) for j, o in enumerate(OUTCOMES)}}
-            per_run.append(row)
-            if want_trace:
-                trace = (out["trace"], i, ablation, seed, name, OUTCOMES[int(out["outcome"][0])])
-            print(f"{name:>24} {ablation:>9} seed {seed}: success {row['success']:.2f} collisions "
-                  f"{row['collisions']:.2f} flight {row['mean_flight_time_s']:.1f} s  ({row['wall_s']:.1f} s wall)",
-                  file=sys.stderr)
-        if args["expert"]:
-            from envs.quadrotor.expert import expert_policy
-
-            k = args["seed"] + 300_000 + 1_000 * si + labels[0][1]
-            t0 = time.perf_counter()
-            out = dep.run(None, jax.random.key(k), args["episodes"], disturbance=dist, drop_prob=drop, masked=False,
-                          seed=k, host_policy=expert_policy)
-            per_run.append({"ablation": "expert", "seed": labels[0][1], "masked": False, **summarize(out),
-                            "wall_s": round(time.perf_counter() - t0, 2),
-                            "outcome_counts": {o: int(np.sum(out["outcome"] == j)) for j, o in enumerate(OUTCOMES)}})
+        per_run = [f["row"] for t, f in zip(tasks, flown) if t[0] == si]
+        for t, f in zip(tasks, flown):
+            if t[0] == si and f["trace"] is not None:
+                ablation, seed = labels[t[1]]
+                trace = (f["trace"][0], t[1], ablation, seed, name, f["trace"][1])
         ablations = tuple(study.ablations) + (("expert",) if args["expert"] else ())
         result["settings"][name] = {"disturbance": dataclasses.asdict(dist), "drop_prob": drop, "per_run": per_run,
                                     "per_ablation": aggregate(per_run, ablations)}

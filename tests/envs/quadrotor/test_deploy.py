@@ -83,6 +83,8 @@ def test_bad_input(tmp_path, capsys):
     assert code == 2 and "episodes must be" in err
     code, err = _run([f"run={tmp_path / 'ds'}", "colour=red"], capsys)
     assert code == 2 and "unknown keys: colour" in err
+    code, err = _run([f"run={tmp_path / 'ds'}", "workers=0"], capsys)
+    assert code == 2 and "workers must be a positive int" in err
 
 
 def test_checkpoint_of_another_config(tmp_path, capsys, mrbt_run_folder):
@@ -111,6 +113,20 @@ def test_transfer_cli_end_to_end(mrbt_run_folder, tmp_path):
     assert res["settings"]["stochastic"]["disturbance"]["wind_std"] == STOCHASTIC.wind_std
     assert res["settings"]["deterministic"]["per_ablation"]["expert"]["success"] == 1.0
     assert [w for w, _ in res["wind_curve"]["mrbt"]] == [STOCHASTIC.wind_std, 6.0]
+
+
+@pytest.mark.slow
+def test_worker_processes_fly_the_same_episodes(mrbt_run_folder, tmp_path):
+    args = [f"run={mrbt_run_folder}", "episodes=2", "time_limit=60", "settings=deterministic,stochastic",
+            "gif=false", "expert=true"]
+    one = transfer.main(args + [f"out={tmp_path / 'one'}"])
+    two = transfer.main(args + [f"out={tmp_path / 'two'}", "workers=2"])
+
+    def rows(res):
+        return {name: [{k: v for k, v in r.items() if k != "wall_s"} for r in st["per_run"]]
+                for name, st in res["settings"].items()}
+
+    assert rows(one) == rows(two) and len(rows(one)["stochastic"]) == 2  # the MRBT run and the expert
 
 
 @pytest.mark.slow
