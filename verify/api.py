@@ -210,9 +210,9 @@ def build_models(space: TaskSpace, subs: Sequence[SubtaskFormulas], config: Veri
         step = fm.make_model(space.name, horizon=2, free_start=True) if config.induction else None
         return bmc, step, ["Fetch: over-approximating abstraction of the MuJoCo dynamics (verify/fetch_model.py); "
                             "existential specs and first counterexample searches use its nominal sub-model"]
-    if space.name not in mm.MODELS:
+    if not mm.has_model(space.name):
         raise NotImplementedError(f"no symbolic model for task space {space.name!r} yet "
-                                  f"(models: {', '.join([*mm.MODELS, *fm.MODELS])})")
+                                  f"(models: {', '.join([*mm.MODELS, *fm.MODELS])}, doorkey-<n>x<n>)")
     kw = {}
     notes = []
     if space.name == "lockedroom" and config.symmetry == "auto" and not _names_a_colour(subs, space):

@@ -687,9 +687,31 @@ MODELS: dict[str, Callable[..., MiniGridModel]] = {
 }
 
 
+def doorkey_size(task_space: str) -> int | None:
+    """The grid size of a DoorKey task space ('doorkey' is 16x16, 'doorkey-<n>x<n>' the smaller
+    ones envs.minigrid.doorkey registers), None for any other name."""
+    if task_space == "doorkey":
+        return 16
+    head, _, dims = task_space.partition("-")
+    a, _, b = dims.partition("x")
+    if head == "doorkey" and a.isdigit() and a == b and 5 <= int(a) <= 16:
+        return int(a)
+    return None
+
+
+def has_model(task_space: str) -> bool:
+    return task_space in MODELS or doorkey_size(task_space) is not None
+
+
 def make_model(task_space: str, horizon: int = 25, **kw) -> MiniGridModel:
+    size = doorkey_size(task_space)
+    if size is not None and task_space != "doorkey":
+        # the smaller DoorKey grids share the 16x16 layout rules; only the size (and so the task
+        # space's predicate ranges, which fix the formulas' bit-widths) differs
+        return DoorKeyModel(size=size, horizon=horizon, space=get_task_space(task_space), **kw)
     try:
         ctor = MODELS[task_space]
     except KeyError:
-        raise KeyError(f"no symbolic MiniGrid model for {task_space!r}; known: {', '.join(MODELS)}") from None
+        raise KeyError(f"no symbolic MiniGrid model for {task_space!r}; known: {', '.join(MODELS)}, "
+                       f"doorkey-<n>x<n> (n = 5..15)") from None
     return ctor(horizon=horizon, **kw)

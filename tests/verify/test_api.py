@@ -134,3 +134,22 @@ def test_cli_rejects_unknown_keys():
 def test_shipped_specs_pass_at_training_scale(name):
     rep = verify_spec(load_spec(f"experiments/specs/{name}.yaml"), VerifyConfig(inconclusive="reject"))
     assert rep.passed, rep.table()
+
+
+def test_the_smaller_doorkey_grids_have_their_own_model():
+    """doorkey-<n>x<n> task spaces verify on an n x n model (its walls and goal where n puts them),
+    not on the 16x16 one; a spec that is wrong there still fails."""
+    from verify import minigrid_model as mm
+
+    assert [mm.doorkey_size(n) for n in ("doorkey", "doorkey-5x5", "doorkey-15x15")] == [16, 5, 15]
+    assert [mm.doorkey_size(n) for n in ("doorkey-4x4", "doorkey-5x6", "doorkey-17x17", "lockedroom")] == [None] * 4
+    spec = load_spec("experiments/specs/doorkey.yaml").to_dict()
+    spec["task_space"] = "doorkey-5x5"
+    rep = verify_spec(spec, VerifyConfig(horizon=12), checks=[("maximal_reward", None), ("completion_correctness", 2)])
+    assert rep.status == "verified", rep.table()
+    assert rep.model["size"] == 5 and rep.model["task_space"] == "doorkey-5x5"
+    m = mm.make_model("doorkey-5x5", horizon=2)
+    assert m.size == 5 and [v.as_long() for v in m.goal] == [3, 3]
+    spec["subtasks"][0]["completion"] = "1 == 1"  # always complete: no trajectory keeps it false
+    bad = verify_spec(spec, VerifyConfig(horizon=12), checks=[("completion_nontriviality", 0)])
+    assert bad.status == "failed" and bad.results[0].solutions == 0
