@@ -254,6 +254,38 @@ class MiniGridModel:
             out += [s0.kx, s0.ky]
         return out
 
+    def neighbour_vars(self) -> list:
+        """The reset variables a next solution is first asked to share with the last one (see
+        `neighbour_hints`): the whole layout, so that only the agent's start differs."""
+        return list(self.static)
+
+    #: the reset fixes the agent's start (DroneSupplier): no other solution starts mid-plan
+    fixed_start = False
+
+    def neighbour_hints(self, model: z3.ModelRef) -> list[list]:
+        """Search hints for the next of N distinct solutions after `model` (verify/properties.py
+        tries them first, in order, as assumptions, each with a fraction of the budget):
+        1. `model`'s plan one step later: its layout, the agent starting where `model`'s agent is
+           after one step, and `model`'s actions shifted by one (all but the last one fixed), a
+           near-propositional query whenever that start is a reset state;
+        2. `model`'s layout with any agent start (a new plan, but no new layout).
+        A new 25-step plan costs Z3 0.1-2 s on LockedRoom, most of an N-distinct search. A hint
+        only restricts the search: a solution under it is a solution, and once it is unsatisfiable
+        the unrestricted query runs, so verdicts and the number of solutions are those of the
+        unrestricted search; only which initial states are the witnesses changes (often starts
+        along one plan: distinct initial states, as the specifications count them)."""
+        ev = lambda v: model.eval(v, model_completion=True)  # noqa: E731
+        layout = [v == ev(v) for v in self.neighbour_vars()]
+        out = []
+        if not self.fixed_start and self.H > 2:
+            s0, s1 = self.states[0], self.states[1]
+            shifted = layout + [s0.ax == ev(s1.ax), s0.ay == ev(s1.ay), s0.dir == ev(s1.dir)]
+            shifted += [a == ev(b) for a, b in zip(self.actions, self.actions[1:])]
+            out.append(shifted)
+        if layout:
+            out.append(layout)
+        return out
+
     def front(self, s: StepVars):
         d = s.dir
         fx = z3.If(d == bv(0, 2), s.ax + 1, z3.If(d == bv(2, 2), s.ax - 1, s.ax))
@@ -668,6 +700,13 @@ class DroneSupplierModel(MiniGridModel):
         n = self.size
         border = z3.Or(x == bv(0), y == bv(0), x == bv(n - 1), y == bv(n - 1))
         return z3.Or([border] + [z3.And(x == bv(ox), y == bv(oy)) for ox, oy in self.obstacles])
+
+    fixed_start = True
+
+    def neighbour_vars(self) -> list:
+        # the agent always starts at the same cell and direction here: keep the mission and the
+        # colours, let the door positions move
+        return self.static[:7]
 
     def layout_invariant(self, s):
         # unlocking the mission door is the goal (the agent faces it then, so it is not occluded):

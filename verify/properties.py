@@ -229,7 +229,11 @@ class Checker:
             while found < n:
                 r = None
                 for lit in list(hints):
-                    r = self._check(deadline, solver, lit)
+                    # a neighbour hint gets a fifth of what is left: a hard query under it must not
+                    # eat the budget of the unrestricted query that decides the verdict
+                    cap = deadline if not str(lit).startswith("near_") else (
+                        time.monotonic() + 0.2 * max(0.0, deadline - time.monotonic()))
+                    r = self._check(cap, solver, lit)
                     if r == z3.sat:
                         break
                     if r == z3.unsat:
@@ -251,6 +255,12 @@ class Checker:
                         models.append(mdl)
                     blocks.append(self._blocking(mdl))
                     solver.add(blocks[-1])
+                    near = []  # next, the same layout first (MiniGridModel.neighbour_hints)
+                    for j, h in enumerate(getattr(self.m, "neighbour_hints", lambda _m: [])(mdl)):
+                        lit = z3.Bool(f"near_{found}_{j}")
+                        solver.add(z3.Implies(lit, z3.And(h)))
+                        near.append(lit)
+                    hints = near + [h for h in hints if not str(h).startswith("near_")]
                     if not pushed:  # next, try this plan from another initial state
                         lit = z3.Bool(f"replan_{found}")
                         solver.add(z3.Implies(lit, z3.And([a == mdl.eval(a, model_completion=True)
