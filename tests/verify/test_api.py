@@ -153,3 +153,29 @@ def test_the_smaller_doorkey_grids_have_their_own_model():
     spec["subtasks"][0]["completion"] = "1 == 1"  # always complete: no trajectory keeps it false
     bad = verify_spec(spec, VerifyConfig(horizon=12), checks=[("completion_nontriviality", 0)])
     assert bad.status == "failed" and bad.results[0].solutions == 0
+
+
+def test_n_distinct_solutions_first_reuse_the_last_plan_one_step_later():
+    """MiniGridModel.neighbour_hints: after a solution, the next is first sought as the same plan
+    started one step later; the solutions stay pairwise distinct and each satisfies the query."""
+    import z3
+
+    from verify import minigrid_model as mm
+    from verify.api import subtask_formulas
+    from verify.properties import Checker
+
+    _, subs = subtask_formulas(load_spec("experiments/specs/doorkey.yaml"))
+    m = mm.DoorKeyModel(size=6, horizon=14)
+    ch = Checker(m, subs, n_distinct=6)
+    goal = m.goal_at[m.H - 1]
+    models = []
+    verdict, found, _ = ch._exists_n(goal, 60.0, models=models)
+    assert verdict == "pass" and found == 6 == len(models)
+    starts = [tuple(w.eval(v, model_completion=True).as_long() for v in m.decision_vars()) for w in models]
+    assert len(set(starts)) == 6
+    assert all(z3.is_true(w.eval(goal, model_completion=True)) for w in models)
+    ev = lambda w, v: w.eval(v, model_completion=True).as_long()  # noqa: E731
+    s0, s1 = m.states[0], m.states[1]
+    shifted = [k for k in range(1, 6) if all(ev(models[k], a) == ev(models[k - 1], b) for a, b in
+                                             ((s0.ax, s1.ax), (s0.ay, s1.ay), (s0.dir, s1.dir)))]
+    assert shifted, "no solution started where the previous one was after one step"
