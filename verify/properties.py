@@ -17,7 +17,9 @@ tau = (s_0 .. s_{H-1}) and tasks m drawn from the symbolic reset distribution:
 "N distinct" means N solutions with pairwise different decision variables: by default the
 initial state and task (the paper's choice), or with `distinct="trajectory"` the initial state,
 task and action sequence. After each solution a blocking clause on those variables is added
-(inside push/pop), so the N solver calls are N different queries.
+(inside push/pop), so the N solver calls are N different queries; search hints (assumptions that
+narrow a query, never widen it) are tried before each, so they change which solutions are found,
+not how many exist.
 
 One solver holds the unrolling; every check runs inside push/pop with its own timeout. A
 timeout is "inconclusive", never silently a pass.
@@ -207,7 +209,11 @@ class Checker:
         e.g. "never close"), each dropped once unsatisfiable, and after each solution its action
         sequence is tried first from another initial state (linear arithmetic only, near instant); a
         solution under a hint is a solution of the query.
-        MiniGrid models have neither and use the shared unrolling inside push/pop."""
+        MiniGrid models have neither and use the shared unrolling inside push/pop; they give
+        `neighbour_hints(model)` instead: after each solution, assumption literals for the same
+        plan one step later and for the same layout, each tried with a fifth of the remaining
+        budget before the unrestricted query (dropped once unsatisfiable, replaced after the next
+        solution), so a solution rarely needs a new plan searched from scratch."""
         n = self.N if n is None else n
         deadline = time.monotonic() + timeout_s
         found, first = 0, None
