@@ -704,9 +704,11 @@ class DroneSupplierModel(MiniGridModel):
     fixed_start = True
 
     def neighbour_vars(self) -> list:
-        # the agent always starts at the same cell and direction here: keep the mission and the
-        # colours, let the door positions move
-        return self.static[:7]
+        # no hints here: the agent always starts at the same cell and direction, so no plan can be
+        # shifted, and the layout hint (mission and colours kept, doors moved) bought nothing on
+        # the shipped spec and cost 1.4x on a failing mutant (ds interact1 without pickup:
+        # 10.5, 9.6 s without, 12.4, 15.0 s with; docs/performance.md)
+        return []
 
     def layout_invariant(self, s):
         # unlocking the mission door is the goal (the agent faces it then, so it is not occluded):
