@@ -156,8 +156,9 @@ def test_the_smaller_doorkey_grids_have_their_own_model():
 
 
 def test_n_distinct_solutions_first_reuse_the_last_plan_one_step_later():
-    """MiniGridModel.neighbour_hints: after a solution, the next is first sought as the same plan
-    started one step later; the solutions stay pairwise distinct and each satisfies the query."""
+    """MiniGridModel.neighbour_hints: the first hint after a solution is that solution's plan
+    started one step later (a distinct reset state, itself a solution), the second its layout;
+    an N-distinct search with the hints finds N pairwise distinct solutions of the query."""
     import z3
 
     from verify import minigrid_model as mm
@@ -166,16 +167,25 @@ def test_n_distinct_solutions_first_reuse_the_last_plan_one_step_later():
 
     _, subs = subtask_formulas(load_spec("experiments/specs/doorkey.yaml"))
     m = mm.DoorKeyModel(size=6, horizon=14)
-    ch = Checker(m, subs, n_distinct=6)
     goal = m.goal_at[m.H - 1]
+    s0, s1 = m.states[0], m.states[1]
+    solver = z3.Solver()
+    solver.add(m.constraints + [goal, m.actions[0] == mm.bv(mm.LEFT, 3)])  # a first step that changes the state
+    assert solver.check() == z3.sat
+    first = solver.model()
+    ev = lambda w, v: w.eval(v, model_completion=True).as_long()  # noqa: E731
+    shifted, layout = m.neighbour_hints(first)
+    assert len(layout) == len(m.static)
+    later = z3.Solver()
+    later.add(m.constraints + [goal] + shifted)
+    assert later.check() == z3.sat  # the plan from one step in still reaches the goal
+    w = later.model()
+    assert [ev(w, v) for v in (s0.ax, s0.ay, s0.dir)] == [ev(first, v) for v in (s1.ax, s1.ay, s1.dir)]
+    assert [ev(w, a) for a in m.actions[:-1]] == [ev(first, a) for a in m.actions[1:]]
+    assert [ev(w, v) for v in m.static] == [ev(first, v) for v in m.static]
+    ch = Checker(m, subs, n_distinct=6)
     models = []
     verdict, found, _ = ch._exists_n(goal, 60.0, models=models)
     assert verdict == "pass" and found == 6 == len(models)
-    starts = [tuple(w.eval(v, model_completion=True).as_long() for v in m.decision_vars()) for w in models]
-    assert len(set(starts)) == 6
-    assert all(z3.is_true(w.eval(goal, model_completion=True)) for w in models)
-    ev = lambda w, v: w.eval(v, model_completion=True).as_long()  # noqa: E731
-    s0, s1 = m.states[0], m.states[1]
-    shifted = [k for k in range(1, 6) if all(ev(models[k], a) == ev(models[k - 1], b) for a, b in
-                                             ((s0.ax, s1.ax), (s0.ay, s1.ay), (s0.dir, s1.dir)))]
-    assert shifted, "no solution started where the previous one was after one step"
+    starts = {tuple(ev(x, v) for v in m.decision_vars()) for x in models}
+    assert len(starts) == 6 and all(z3.is_true(x.eval(goal, model_completion=True)) for x in models)
