@@ -134,3 +134,58 @@ def test_cli_rejects_unknown_keys():
 def test_shipped_specs_pass_at_training_scale(name):
     rep = verify_spec(load_spec(f"experiments/specs/{name}.yaml"), VerifyConfig(inconclusive="reject"))
     assert rep.passed, rep.table()
+
+
+def test_the_smaller_doorkey_grids_have_their_own_model():
+    """doorkey-<n>x<n> task spaces verify on an n x n model (its walls and goal where n puts them),
+    not on the 16x16 one; a spec that is wrong there still fails."""
+    from verify import minigrid_model as mm
+
+    assert [mm.doorkey_size(n) for n in ("doorkey", "doorkey-5x5", "doorkey-15x15")] == [16, 5, 15]
+    assert [mm.doorkey_size(n) for n in ("doorkey-4x4", "doorkey-5x6", "doorkey-17x17", "lockedroom")] == [None] * 4
+    spec = load_spec("experiments/specs/doorkey.yaml").to_dict()
+    spec["task_space"] = "doorkey-5x5"
+    rep = verify_spec(spec, VerifyConfig(horizon=12), checks=[("maximal_reward", None), ("completion_correctness", 2)])
+    assert rep.status == "verified", rep.table()
+    assert rep.model["size"] == 5 and rep.model["task_space"] == "doorkey-5x5"
+    m = mm.make_model("doorkey-5x5", horizon=2)
+    assert m.size == 5 and [v.as_long() for v in m.goal] == [3, 3]
+    spec["subtasks"][0]["completion"] = "1 == 1"  # always complete: no trajectory keeps it false
+    bad = verify_spec(spec, VerifyConfig(horizon=12), checks=[("completion_nontriviality", 0)])
+    assert bad.status == "failed" and bad.results[0].solutions == 0
+
+
+def test_n_distinct_solutions_first_reuse_the_last_plan_one_step_later():
+    """MiniGridModel.neighbour_hints: the first hint after a solution is that solution's plan
+    started one step later (a distinct reset state, itself a solution), the second its layout;
+    an N-distinct search with the hints finds N pairwise distinct solutions of the query."""
+    import z3
+
+    from verify import minigrid_model as mm
+    from verify.api import subtask_formulas
+    from verify.properties import Checker
+
+    _, subs = subtask_formulas(load_spec("experiments/specs/doorkey.yaml"))
+    m = mm.DoorKeyModel(size=6, horizon=14)
+    goal = m.goal_at[m.H - 1]
+    s0, s1 = m.states[0], m.states[1]
+    solver = z3.Solver()
+    solver.add(m.constraints + [goal, m.actions[0] == mm.bv(mm.LEFT, 3)])  # a first step that changes the state
+    assert solver.check() == z3.sat
+    first = solver.model()
+    ev = lambda w, v: w.eval(v, model_completion=True).as_long()  # noqa: E731
+    shifted, layout = m.neighbour_hints(first)
+    assert len(layout) == len(m.static)
+    later = z3.Solver()
+    later.add(m.constraints + [goal] + shifted)
+    assert later.check() == z3.sat  # the plan from one step in still reaches the goal
+    w = later.model()
+    assert [ev(w, v) for v in (s0.ax, s0.ay, s0.dir)] == [ev(first, v) for v in (s1.ax, s1.ay, s1.dir)]
+    assert [ev(w, a) for a in m.actions[:-1]] == [ev(first, a) for a in m.actions[1:]]
+    assert [ev(w, v) for v in m.static] == [ev(first, v) for v in m.static]
+    ch = Checker(m, subs, n_distinct=6)
+    models = []
+    verdict, found, _ = ch._exists_n(goal, 60.0, models=models)
+    assert verdict == "pass" and found == 6 == len(models)
+    starts = {tuple(ev(x, v) for v in m.decision_vars()) for x in models}
+    assert len(starts) == 6 and all(z3.is_true(x.eval(goal, model_completion=True)) for x in models)
