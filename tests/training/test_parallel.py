@@ -119,3 +119,21 @@ def test_scheduling_fills_free_cores_and_accelerator_slots_in_file_order():
     assert to_start(jobs, [], slots=1) == []  # g2 waits for g1's slot, c3 for a core
     jobs[0].state = "finished"
     assert [(j.name, c) for j, c in to_start(jobs, [4], slots=1)] == [("g2", None), ("c3", 4)]
+
+
+def test_shipped_study_files_are_valid_runs():
+    """Every line of experiments/studies/*.jobs is a valid experiments.run config."""
+    from pathlib import Path
+
+    from experiments.config import resolve_config
+    files = sorted((Path(__file__).resolve().parents[2] / "experiments" / "studies").glob("*.jobs"))
+    assert files
+    for f in files:
+        for job in read_jobs(f):
+            cfg = resolve_config(job.args)
+            # names are the run ids of docs/results/runs.csv: <device>-<config>-<ablation>...
+            device = "gpu" if job.accelerator else "cpu"
+            assert job.name.startswith(f"{device}-{cfg['config']}-{cfg['ablation']}-"), job.name
+            if device == "cpu":
+                assert job.name.endswith(f"-seed{cfg['seed']}") and cfg["env_kwargs"]["engine"] == "c", job.name
+                assert f"-{cfg['total_steps'] // 1_000_000}m-" in job.name, job.name
