@@ -11,9 +11,8 @@ are stored: restoring needs no pickled Python objects.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import json
+from pathlib import Path
 
 import jax
 import numpy as np

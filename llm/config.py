@@ -9,9 +9,8 @@ type is an error that names the key and lists the valid ones.
 from __future__ import annotations
 
 import copy
-import pathlib
-
 import math
+import pathlib
 
 from mrbt_jax.cli import UsageError, key_value_pairs
 from mrbt_jax.safe_yaml import InputFileError, load_yaml_text, quote, read_data_file

@@ -25,7 +25,7 @@ from experiments import report as report_cli
 from experiments import run as run_cli
 from experiments.config import ConfigError, resolve_config
 from llm import generate as generate_cli
-from llm.client import LLMRequestError, LLMUnavailableError, OpenAIChatClient, ServerSettings, ChatRequest
+from llm.client import ChatRequest, LLMRequestError, LLMUnavailableError, OpenAIChatClient, ServerSettings
 from llm.config import ConfigError as LLMConfigError
 from llm.config import load_config as load_llm_config
 from llm.replies import ReplyError, parse_formula_reply, parse_masks, parse_subtasks

@@ -6,8 +6,11 @@
     python -m experiments.bench.scaling config=lockedroom   # PPO on 1, 2, 4, 8 devices
     python -m experiments.bench.tick                        # the compiled MRBT tick alone
     python -m experiments.bench.profile_env out=results/profile   # where a step's time goes
+    python -m experiments.bench.verify                      # verification time by horizon and grid size
+    python -m experiments.bench.tree_compile                # MRBT compile time by number of subtasks
 
 Modules: suite (the suite of `python -m experiments.bench`), env, fetch, scaling, tick,
-profile_env, and baselines/ (Farama minigrid with a Python MRBT, Z3 labels as the authors' code
-computes them, XLand-MiniGrid and NAVIX rollouts). Every one writes JSON and Markdown into `out`.
+profile_env, verify, tree_compile, outputs (the files a sweep writes), and baselines/ (Farama
+minigrid with a Python MRBT, Z3 labels as the authors' code computes them, XLand-MiniGrid and
+NAVIX rollouts). Every one writes JSON and Markdown into `out`.
 """

@@ -26,6 +26,7 @@ import platform
 import time
 from pathlib import Path
 
+from experiments.bench.outputs import median, write_outputs
 from mrbt_jax.cli import key_values, parse_int, parse_int_list, run
 
 OPTS = {"ks": ",".join(str(k) for k in range(2, 17)), "repeats": "3", "batch": "1024",
@@ -64,9 +65,8 @@ def synthetic_subtasks(k: int):
 def measure(k: int, batch: int, preds, task) -> dict:
     import jax
 
-    from mrbt_jax.tree import build_template, compile_tree
-
     import envs
+    from mrbt_jax.tree import build_template, compile_tree
 
     space = envs.task_space("doorkey")
     t0 = time.perf_counter()
@@ -95,11 +95,6 @@ def measure(k: int, batch: int, preds, task) -> dict:
     return row
 
 
-def _median(xs):
-    xs = sorted(xs)
-    return xs[len(xs) // 2] if len(xs) % 2 else 0.5 * (xs[len(xs) // 2 - 1] + xs[len(xs) // 2])
-
-
 def summary(data: dict) -> list[dict]:
     out = []
     for k in sorted({r["k"] for r in data["rows"]}):
@@ -107,7 +102,7 @@ def summary(data: dict) -> list[dict]:
         s = {"k": k, "leaves": rs[0]["leaves"], "formulas": rs[0]["formulas"], "runs": len(rs)}
         for p in (*PHASES, "total_s"):
             vals = [r[p] for r in rs]
-            s[p] = {"median": _median(vals), "min": min(vals), "max": max(vals)}
+            s[p] = {"median": median(vals), "min": min(vals), "max": max(vals)}
         out.append(s)
     return out
 
@@ -156,11 +151,7 @@ def plot(data: dict, path: Path) -> bool:
 
 
 def write(data: dict, out: Path) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_compile.json").write_text(json.dumps(data, indent=1))
-    (out / "bench_compile.md").write_text(markdown(data))
-    drawn = plot(data, out / "bench_compile.png")
-    print(f"wrote {out / 'bench_compile.json'}, bench_compile.md" + (", bench_compile.png" if drawn else ""))
+    write_outputs(data, out, "bench_compile", markdown, plot)
 
 
 def main(argv):

@@ -28,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from experiments.bench.outputs import median, write_outputs
 from mrbt_jax.cli import UsageError, key_values, parse_float, parse_int, parse_int_list, parse_list, run
 
 TASKS = ("doorkey", "lockedroom", "dronesupplier", "pickandplace", "pickandplace2")
@@ -126,11 +127,6 @@ def sweep(opts: dict) -> dict:
     return {"meta": meta, "rows": rows}
 
 
-def _median(xs):
-    xs = sorted(xs)
-    return xs[len(xs) // 2] if len(xs) % 2 else 0.5 * (xs[len(xs) // 2 - 1] + xs[len(xs) // 2])
-
-
 def summary(data: dict) -> list[dict]:
     """Per (sweep, task space, horizon): median, min and max over repeats of total and worst."""
     groups: dict = {}
@@ -141,8 +137,8 @@ def summary(data: dict) -> list[dict]:
     for (sw, space, h, size), rs in groups.items():
         tot, worst = [r["total_s"] for r in rs], [r["worst_s"] for r in rs]
         out.append({"sweep": sw, "task_space": space, "horizon": h, "size": size, "runs": len(rs),
-                    "total_median_s": _median(tot), "total_min_s": min(tot), "total_max_s": max(tot),
-                    "worst_median_s": _median(worst), "worst_min_s": min(worst), "worst_max_s": max(worst),
+                    "total_median_s": median(tot), "total_min_s": min(tot), "total_max_s": max(tot),
+                    "worst_median_s": median(worst), "worst_min_s": min(worst), "worst_max_s": max(worst),
                     "worst_checks": sorted({r["worst_check"] for r in rs}),
                     "statuses": sorted({r["status"] for r in rs})})
     return out
@@ -208,11 +204,7 @@ def plot(data: dict, path: Path) -> bool:
 
 
 def write(data: dict, out: Path) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_verify.json").write_text(json.dumps(data, indent=1))
-    (out / "bench_verify.md").write_text(markdown(data))
-    drawn = plot(data, out / "bench_verify.png")
-    print(f"wrote {out / 'bench_verify.json'}, bench_verify.md" + (", bench_verify.png" if drawn else ""))
+    write_outputs(data, out, "bench_verify", markdown, plot)
 
 
 def main(argv):

@@ -56,7 +56,8 @@ INVALID = [
                                    "`agent_pos[0]`"),
     ("manhattan(agent_pos, goal_pos) <= 1.5", "float literal 1.5 in an integer formula"),
     ("agent_pos[0] + 0.5 > goal_pos[1]", "float literal 0.5"),
-    ("(1.5 if missing(goal_pos) else 2) < agent_pos[0]", "combines the float `1.5 if missing(goal_pos) else 2` with the "
+    ("(1.5 if missing(goal_pos) else 2) < agent_pos[0]",
+     "combines the float `1.5 if missing(goal_pos) else 2` with the "
                                                           "integer operand `agent_pos[0]`"),
     ("max(agent_pos[0], 2.0) > 3", "float literal 2.0"),
     ("carrying_type * 65536 * 65536 == KEY * 65536 * 65536 or door_state[YELLOW] != LOCKED",

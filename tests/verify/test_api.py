@@ -45,11 +45,9 @@ def test_an_early_unknown_names_z3s_reason_not_a_timeout():
     """Z3 gives up on a mixed integer/real problem in well under a second: the verdict says so
     (the parser now rejects float literals in integer formulas, so the IR is built by hand)."""
     from mrbt_jax.logic import ir
-    from mrbt_jax.schema import get_task_space
     from verify import minigrid_model as mm
     from verify.properties import Checker, SubtaskFormulas
 
-    space = get_task_space("doorkey")
     pos = ir.Index(ir.INT, (1, 0), ir.Pred(ir.Type("int", (2,)), (1, 0), "agent_pos"), ir.Const(ir.INT, (1, 10), 0))
     prod = ir.Arith(ir.FLOAT, (1, 0), "*", pos, ir.Const(ir.FLOAT, (1, 16), 1.0))
     psi = ir.Formula("agent_pos[0] * 1.0 > 100.0", ir.Compare(ir.BOOL, (1, 0), ">", prod,

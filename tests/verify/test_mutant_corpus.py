@@ -51,9 +51,11 @@ TYPE_ERRORS = [
     ("dk psi0 int32 overflow (issue)", mutate("doorkey", {(0, "completion"):
      "carrying_type * 65536 * 65536 == KEY * 65536 * 65536 or door_state[YELLOW] != LOCKED"}),
      "integer overflow: `carrying_type * 65536 * 65536`"),
-    ("dk phi0 fractional distance", mutate("doorkey", {(0, "proximity"): "manhattan(agent_pos, key_pos[YELLOW]) <= 1.5"}),
+    ("dk phi0 fractional distance",
+     mutate("doorkey", {(0, "proximity"): "manhattan(agent_pos, key_pos[YELLOW]) <= 1.5"}),
      "float literal 1.5"),
-    ("lr phi1 float offset", mutate("lockedroom", {(1, "proximity"): "agent_pos[0] + 0.5 > key_pos[task.key_color][0]"}),
+    ("lr phi1 float offset",
+     mutate("lockedroom", {(1, "proximity"): "agent_pos[0] + 0.5 > key_pos[task.key_color][0]"}),
      "float literal 0.5"),
     ("lr psi3 overflow in a product", mutate("lockedroom", {(3, "completion"):
      "missing(goal_pos) or agent_pos[0] * agent_pos[1] * 10000000 < 0"}), "integer overflow"),
