@@ -7,6 +7,9 @@ whether one works here; rendering raises RuntimeError with the reason when none 
 from __future__ import annotations
 
 import functools
+import os
+import subprocess
+import sys
 
 import numpy as np
 
@@ -21,11 +24,21 @@ def _renderer(height: int, width: int):
     return mujoco.Renderer(M.load_model(), height=height, width=width)
 
 
+@functools.lru_cache(maxsize=None)
 def renderer_available() -> tuple[bool, str]:
+    """(works, why not): probed once per process, in a child process, because a GL backend that
+    fails can abort the whole process instead of raising (GLFW tried again after a failed start,
+    or after another library opened a display)."""
+    probe = ("import mujoco; from envs.fetch import model as M; "
+             "mujoco.Renderer(M.load_model(), height=64, width=64)")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
     try:
-        _renderer(64, 64)
-    except Exception as e:  # no GL context: the reason is in the message
+        r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300, env=env)
+    except (OSError, subprocess.TimeoutExpired) as e:
         return False, f"{type(e).__name__}: {e}"
+    if r.returncode != 0:
+        lines = [line for line in r.stderr.strip().splitlines() if line.strip()]
+        return False, lines[-1] if lines else f"renderer probe exited with status {r.returncode}"
     return True, ""
 
 
@@ -33,10 +46,10 @@ def render_arrays(qpos, targets, height: int = 240, width: int = 320, camera: st
     """uint8[height, width, 3] of the scene at qpos with target markers at targets (float[h, 3])."""
     import mujoco
 
-    try:
-        renderer = _renderer(height, width)
-    except Exception as e:
-        raise RuntimeError(f"MuJoCo rendering needs an OpenGL backend (set MUJOCO_GL=egl or osmesa): {e}") from e
+    ok, why = renderer_available()
+    if not ok:
+        raise RuntimeError(f"MuJoCo rendering needs an OpenGL backend (set MUJOCO_GL=egl or osmesa): {why}")
+    renderer = _renderer(height, width)
     model = M.load_model()
     data = mujoco.MjData(model)
     data.qpos[:] = np.asarray(qpos, np.float64)
