@@ -12,7 +12,7 @@ goes to `<out>/<name>`, its output to `<out>/logs/<name>.log`:
   a lost machine or on another day picks up where each run stopped;
 - otherwise the run starts.
 CPU runs are pinned to one core each (`cores`: how many, or which) and made single-threaded
-(XLA's intra-op threads, OpenMP), so that runs do not compete; runs wait for a free core.
+(XLA:CPU's Eigen pool, OpenMP), so that runs do not compete; runs wait for a free core.
 `@accelerator` runs use JAX's default backend, are not pinned and do not take a core; at most
 `accelerator_runs` of them go at once (one program fills a GPU; more only share it).
 At `time_limit` seconds every run still going gets SIGINT (its last checkpoint stays; SIGKILL 30 s
@@ -31,7 +31,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, run
@@ -44,7 +44,8 @@ OWN_KEYS = ("name", "out", "resume", "progress")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
 #: seconds between SIGINT and SIGKILL at the time limit
 GRACE_S = 30.0
-SINGLE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+# XLA:CPU's Eigen thread pool off; the core pinning keeps the remaining runtime threads on one core
+SINGLE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 
 
 @dataclass
@@ -52,13 +53,10 @@ class Job:
     name: str
     args: list[str]
     accelerator: bool = False
-    line: int = 0
     core: int | None = None
     proc: subprocess.Popen | None = None
     state: str = "waiting"  # waiting | running | finished | stopped | failed | done before
     rc: int | None = None
-    started: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
 def read_jobs(path: Path) -> list[Job]:
@@ -89,7 +87,7 @@ def read_jobs(path: Path) -> list[Job]:
                 raise UsageError(f"{path}:{i}: {tok!r} is not key=value (or @accelerator right after the name)")
             if key in OWN_KEYS:
                 raise UsageError(f"{path}:{i}: {key}= is set by experiments.parallel; leave it out")
-        jobs.append(Job(name, rest, accelerator, i))
+        jobs.append(Job(name, rest, accelerator))
     if not jobs:
         raise UsageError(f"jobs={path}: no runs in the file")
     return jobs
@@ -134,11 +132,10 @@ def start(job: Job, out: Path, core: int | None) -> None:
                    XLA_FLAGS=(env.get("XLA_FLAGS", "") + " " + SINGLE_THREAD).strip())
     log = open(out / "logs" / f"{job.name}.log", "a")
     pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
-    job.extra["resumed"] = latest_checkpoint(out / job.name)
     job.proc = subprocess.Popen(command_for(job, out), stdout=log, stderr=subprocess.STDOUT, env=env,
                                 preexec_fn=pin, cwd=os.getcwd())
     log.close()
-    job.core, job.state, job.started = core, "running", time.monotonic()
+    job.core, job.state = core, "running"
 
 
 def to_start(jobs: list[Job], free: list[int], slots: int) -> list[tuple[Job, int | None]]:

@@ -576,24 +576,47 @@ def setting_text(row: dict) -> str:
     return ", ".join(parts + overrides) + f" ({row['device']}, {runs} run{'' if runs == 1 else 's'} per program)"
 
 
-def settings_table(rows: list[dict]) -> str:
-    """Markdown: every (task space, dynamics, setting, ablation) group of runs.csv."""
+def per_seed_table(rows: list[dict], extra: dict) -> str:
+    """Markdown: one line per (task space, dynamics, setting, ablation) group of `rows`, with the
+    final evaluation's mean (min-max) and per-seed values, then one column per `extra` entry
+    (header -> function of the group's rows, sorted by seed)."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         key = (TASK_SPACES.index(r["task_space"]), is_true(r["stochastic"]), setting_text(r),
                ABLATIONS.index(r["ablation"]))
         groups.setdefault(key, []).append(r)
-    out = ["| task space | dynamics | setting | ablation | final: mean (min-max) | per-seed finals (seed) | "
-           "last quarter, training | runs |", "|---|---|---|---|---|---|---|---|"]
+    head = ["task space", "dynamics", "setting", "ablation", "final: mean (min-max)", "per-seed finals (seed)",
+            *extra]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for (ts, stochastic, setting, ab), cell in sorted(groups.items()):
         cell = sorted(cell, key=lambda r: int(r["seed"]))
-        s, q = seed_stats(cell), seed_stats(cell, "last_quarter_success")
-        spread = f" ({rounded(s['min'])}-{rounded(s['max'])})" if s["n"] > 1 else ""
+        st = seed_stats(cell)
+        spread = f" ({rounded(st['min'])}-{rounded(st['max'])})" if st["n"] > 1 else ""
         finals = ", ".join(f"{rounded(r['final_eval_success'])} ({r['seed']})" for r in cell)
-        out.append(f"| {TASK_SPACE_NAMES[TASK_SPACES[ts]]} | {'stochastic' if stochastic else 'deterministic'} | "
-                   f"{setting} | {ABLATION_NAMES[ABLATIONS[ab]]} | {rounded(s['mean'])}{spread} | {finals} | "
-                   f"{rounded(q['mean'])} | {', '.join(sorted({r['run_id'] for r in cell}))} |")
+        cells = [TASK_SPACE_NAMES[TASK_SPACES[ts]], "stochastic" if stochastic else "deterministic", setting,
+                 ABLATION_NAMES[ABLATIONS[ab]], f"{rounded(st['mean'])}{spread}", finals,
+                 *(column(cell) for column in extra.values())]
+        out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
+
+
+def settings_table(rows: list[dict]) -> str:
+    """Markdown: every (task space, dynamics, setting, ablation) group of runs.csv."""
+    return per_seed_table(rows, {
+        "last quarter, training": lambda cell: rounded(seed_stats(cell, "last_quarter_success")["mean"]),
+        "runs": lambda cell: ", ".join(sorted({r["run_id"] for r in cell}))})
+
+
+def _reach_80(cell: list[dict]) -> str:
+    return ", ".join(f"{int(r['first_reach_80pct_steps']) / 1e6:.2f}" if r["first_reach_80pct_steps"] else "-"
+                     for r in cell)
+
+
+def _rate_per_run(cell: list[dict]) -> str:
+    # a program of n runs steps them together: its rate per run is the program's rate / n
+    rates = sorted({round(float(r["env_steps_per_s"]) / max(1, int(r["runs_in_program"] or 1)))
+                    for r in cell if r["env_steps_per_s"]})
+    return "" if not rates else f"{rates[0]:,}" if len(rates) == 1 else f"{rates[0]:,}-{rates[-1]:,}"
 
 
 def fetch_update_table(rows: list[dict]) -> str:
@@ -601,29 +624,9 @@ def fetch_update_table(rows: list[dict]) -> str:
     per seed: the final evaluation, the env steps at which the seed's pooled training success
     first reached 0.8 and the run's env steps/s, so that engines and batch shapes compare by
     steps and by time to the same success."""
-    cells: dict[tuple, list[dict]] = {}
-    for r in rows:
-        if r["engine"] in ("c", "mjx") and (r["minibatch_size"], r["update_epochs"]) == ("64", "10"):
-            key = (TASK_SPACES.index(r["task_space"]), is_true(r["stochastic"]), setting_text(r),
-                   ABLATIONS.index(r["ablation"]))
-            cells.setdefault(key, []).append(r)
-    out = ["| task space | dynamics | setting | ablation | final: mean (min-max) | per-seed finals (seed) | "
-           "0.8 reached at (M steps) | env steps/s per run |", "|---|---|---|---|---|---|---|---|"]
-    for (ts, stochastic, setting, ab), cell in sorted(cells.items()):
-        cell = sorted(cell, key=lambda r: int(r["seed"]))
-        st = seed_stats(cell)
-        spread = f" ({rounded(st['min'])}-{rounded(st['max'])})" if st["n"] > 1 else ""
-        finals = ", ".join(f"{rounded(r['final_eval_success'])} ({r['seed']})" for r in cell)
-        reach = ", ".join(f"{int(r['first_reach_80pct_steps']) / 1e6:.2f}" if r["first_reach_80pct_steps"] else "-"
-                          for r in cell)
-        # a program of n runs steps them together: its rate per run is the program's rate / n
-        rates = sorted({round(float(r["env_steps_per_s"]) / max(1, int(r["runs_in_program"] or 1)))
-                        for r in cell if r["env_steps_per_s"]})
-        speed = f"{rates[0]:,}" if len(rates) == 1 else f"{rates[0]:,}-{rates[-1]:,}" if rates else ""
-        out.append(f"| {TASK_SPACE_NAMES[TASK_SPACES[ts]]} | {'stochastic' if stochastic else 'deterministic'} | "
-                   f"{setting} | {ABLATION_NAMES[ABLATIONS[ab]]} | {rounded(st['mean'])}{spread} | {finals} | "
-                   f"{reach} | {speed} |")
-    return "\n".join(out)
+    fetch = [r for r in rows
+             if r["engine"] in ("c", "mjx") and (r["minibatch_size"], r["update_epochs"]) == ("64", "10")]
+    return per_seed_table(fetch, {"0.8 reached at (M steps)": _reach_80, "env steps/s per run": _rate_per_run})
 
 
 def ablation_cell(cell: list[dict], column: str = "final_eval_success") -> str:

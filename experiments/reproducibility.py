@@ -20,7 +20,7 @@ GPU_FLAGS = ("--xla_gpu_deterministic_ops=true", "--xla_gpu_autotune_level=0")
 def backend_started() -> bool:
     from jax._src import xla_bridge
 
-    return bool(xla_bridge._backends)
+    return xla_bridge.backends_are_initialized()
 
 
 def request(reproducible: bool) -> None:

@@ -288,7 +288,7 @@ def flight_settings(args):
 class Flights:
     """What one process needs to fly batches of a run folder: the deployment and the policies."""
 
-    def __init__(self, args, run_dir, world, study, rs, spec):
+    def __init__(self, args, world, study, rs, spec):
         from envs.minigrid.dronesupplier import DroneSupplier
         from envs.quadrotor.deploy import Deployment
 
@@ -340,7 +340,7 @@ def _start_worker(args, run_dir):
     global _WORKER
     saved, world = check_run_folder(run_dir, args["layout"])
     study, rs, _, spec, _ = restore_study(run_dir, saved)
-    _WORKER = Flights(args, run_dir, world, study, rs, spec)
+    _WORKER = Flights(args, world, study, rs, spec)
 
 
 def _fly_in_worker(task):
@@ -352,7 +352,7 @@ def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels)
 
     out_dir = Path(args["out"]) if args["out"] else run_dir / "transfer"
     out_dir.mkdir(parents=True, exist_ok=True)
-    flights = Flights(args, run_dir, world, study, rs, spec)
+    flights = Flights(args, world, study, rs, spec)
     settings = flights.settings
     gif_run = args["gif_run"]
     if gif_run is None:
