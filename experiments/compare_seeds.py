@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mrbt_jax.cli import UsageError, key_values, parse_int, parse_list, run
+from mrbt_jax.cli import InputError, UsageError, key_values, parse_int, parse_list, run
 
 KEYS = ("a", "b", "ablation_a", "ablation_b", "parts", "last", "out")
 USAGE = ("usage: python -m experiments.compare_seeds a=<folder>[,<folder>...] b=<folder>[,<folder>...] "
@@ -60,16 +60,16 @@ def load_runs(folder: Path, ablation: str | None, parts: int, last: int) -> list
     """Every (ablation, seed) run of a run folder, or those of `ablation`."""
     metrics = folder / "metrics.csv"
     if not metrics.is_file():
-        raise SystemExit(f"error: {folder}: not a run folder of experiments.run (no metrics.csv)")
+        raise InputError(f"{folder}: not a run folder of experiments.run (no metrics.csv)")
     by_run: dict[tuple[str, int], list[dict]] = {}
     with open(metrics, newline="") as f:
         for r in csv.DictReader(f):
             by_run.setdefault((r["ablation"], int(r["seed"])), []).append(r)
     if not by_run:
-        raise SystemExit(f"error: {metrics} has no training windows")
+        raise InputError(f"{metrics} has no training windows")
     if ablation is not None and not any(a == ablation for a, _ in by_run):
         have = sorted({a for a, _ in by_run})
-        raise SystemExit(f"error: {folder} has no runs of ablation {ablation!r} (it has {', '.join(have)})")
+        raise InputError(f"{folder} has no runs of ablation {ablation!r} (it has {', '.join(have)})")
 
     def per_run(name, key):
         path = folder / name

@@ -26,7 +26,7 @@ from experiments.config import read_run_config
 from experiments.study import build_study, load_run_spec
 from mrbt_jax import ppo
 from mrbt_jax.autoreset import AutoReset
-from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_int, run
+from mrbt_jax.cli import InputError, UsageError, key_values, parse_bool, parse_choice, parse_int, run
 from mrbt_jax.wrappers import MRBTWrapper
 
 KEYS = ("run", "episodes", "masks", "greedy", "gif", "gif_run", "seed")
@@ -38,7 +38,7 @@ MASKS = ("run", "mrbt", "none")
 def _restore(study, run_dir: Path):
     found = checkpoint.latest(run_dir)
     if found is None:
-        raise SystemExit(f"error: {run_dir} has no checkpoint")
+        raise InputError(f"{run_dir} has no checkpoint")
     rs, _ = checkpoint.restore(found[1], study.abstract_state())
     return rs, found[0]
 
@@ -154,7 +154,7 @@ def main(argv=None):
     greedy = parse_bool("greedy", args.get("greedy", "false"))
     gif_on = parse_bool("gif", args.get("gif", "true"))
     if not (run_dir / "config.yaml").is_file():
-        raise SystemExit(f"error: run={run_dir}: not a run folder of experiments.run (no config.yaml)")
+        raise InputError(f"run={run_dir}: not a run folder of experiments.run (no config.yaml)")
     saved = read_run_config(run_dir)
     study = build_study({**saved["config"], "devices": 1}, int(saved["seeds"]))  # replay on one device
     if gif_on and gif_run >= study.num_runs:

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments.config import read_run_config
-from mrbt_jax.cli import key_values, parse_int, run
+from mrbt_jax.cli import InputError, key_values, parse_int, run
 
 KEYS = ("run", "episodes", "seed")
 USAGE = "usage: python -m experiments.fetch_outcomes run=<folder> [episodes=200] [seed=0]"
@@ -107,10 +107,10 @@ def main(argv=None) -> dict:
     seed = parse_int("seed", args.get("seed", "0"))
     run_dir = Path(args["run"])
     if not (run_dir / "config.yaml").is_file():
-        raise SystemExit(f"error: run={run_dir}: not a run folder of experiments.run (no config.yaml)")
+        raise InputError(f"run={run_dir}: not a run folder of experiments.run (no config.yaml)")
     saved = read_run_config(run_dir)
     if saved["config"]["env"] not in ("pickandplace", "pickandplace2"):
-        raise SystemExit(f"error: run={run_dir} trained env={saved['config']['env']!r}; this tool reads Fetch runs "
+        raise InputError(f"run={run_dir} trained env={saved['config']['env']!r}; this tool reads Fetch runs "
                          "(pickandplace, pickandplace2)")
 
     from envs.fetch.schema import TARGET_COLORS

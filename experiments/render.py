@@ -14,7 +14,7 @@ experiments because naming a shipped spec needs the project's task spaces (envs)
 from __future__ import annotations
 
 import envs  # noqa: F401  (registers the task spaces the specs name)
-from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, run
+from mrbt_jax.cli import InputError, UsageError, key_values, parse_bool, parse_choice, run
 from mrbt_jax.spec import SpecError, load_spec
 from mrbt_jax.spec_files import spec_for_name
 from mrbt_jax.tree import build_template
@@ -38,7 +38,7 @@ def main(argv: list[str]) -> int:
     try:
         spec = load_spec(path)
     except SpecError as e:
-        raise SystemExit(f"error: {e}") from None
+        raise InputError(str(e)) from None
     tree = build_template(spec.subtasks, memory=memory)
     if fmt in PICTURES:
         from pathlib import Path

@@ -37,7 +37,7 @@ from experiments import run_outputs as outputs
 from experiments.config import DEFAULTS, ConfigError, read_run_config, resolve_config
 from experiments.study import build_study, default_seeds, run_dir_name
 from mrbt_jax import sharding as shd
-from mrbt_jax.cli import UsageError, run
+from mrbt_jax.cli import InputError, UsageError, run
 from mrbt_jax.sharding import MeshError
 from mrbt_jax.spec import SpecError
 
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> Path:
     except (ConfigError, MeshError) as e:  # a bad value of the command line or config
         raise UsageError(str(e)) from None
     except SpecError as e:  # a bad spec file
-        raise SystemExit(f"error: {e}") from None
+        raise InputError(str(e)) from None
     primary = jax.process_index() == 0  # multi-host: one process writes the run folder
     pcfg = study.ppo_cfg
     labels = study.run_labels()
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> Path:
     abstract = study.abstract_state()
     found = checkpoint.latest(run_dir) if cfg["resume"] is not None else None
     if cfg["resume"] is not None and found is None:
-        raise SystemExit(f"error: resume={run_dir}: no checkpoint to resume from")
+        raise InputError(f"resume={run_dir}: no checkpoint to resume from")
     done, metrics = (found[0] if found else 0), None
     nu, spu = pcfg.num_updates, pcfg.steps_per_update
     chunk = chunk_size(nu, cfg["checkpoints"])

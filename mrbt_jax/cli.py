@@ -3,8 +3,9 @@
 Every tool (`python -m experiments.run`, `verify.run`, `llm.generate`, ...) takes `key=value`
 arguments. A bad command line raises `UsageError`, whose message names the bad argument, key or
 value and lists what is valid; `run(main)` prints it as one `error: ...` line and exits with
-status 2, the usual status of a usage error. Errors found later (a missing run folder, a failing
-verification) are the tools' own and keep their own exit statuses.
+status 2, the usual status of a usage error. A bad input file or folder (a spec that does not
+parse, a run folder without a checkpoint) raises `InputError`, which prints and exits the same way.
+Other outcomes (a failing verification, an inconclusive one) are the tools' own exit statuses.
 
     def main(argv=None):
         args = key_values(argv, {"run", "episodes"}, required=("run",), usage=USAGE)
@@ -34,6 +35,12 @@ class UsageError(SystemExit):
 
     def __str__(self) -> str:
         return f"error: {self.message}"
+
+
+class InputError(UsageError):
+    """A bad input file or folder named on a valid command line (a spec that does not parse, a run
+    folder without its checkpoint): the same one `error: ...` line and status 2 as a usage error,
+    so that every tool exits 0 (done), 1 (the work itself failed) or 2 (bad usage or input)."""
 
 
 def _listing(valid: Iterable[str]) -> str:

@@ -324,8 +324,8 @@ CLI = [
     ("run env_kwargs unknown", "run", R + ["env_kwargs.colour=1"], 2, r"env_kwargs.colour: env doorkey has no such"),
     ("run resume not a run", "run", ["resume={tmp}"], 2, r"no config.yaml there \(not a run folder\)"),
     ("run resume bad run config", "run", ["resume={tmp}/badrun"], 2, r"run config .*badrun/config.yaml: invalid YAML at line 2"),
-    ("run spec a directory", "run", R + ["spec={tmp}"], 1, r"spec file .* is a directory"),
-    ("run spec invalid UTF-8", "run", R + ["spec={tmp}/latin1.yaml"], 1, r"not UTF-8 text"),
+    ("run spec a directory", "run", R + ["spec={tmp}"], 2, r"spec file .* is a directory"),
+    ("run spec invalid UTF-8", "run", R + ["spec={tmp}/latin1.yaml"], 2, r"not UTF-8 text"),
     # experiments.report
     ("report unknown key", "report", ["table=print"], 2, r"unknown key 'table'; valid keys: add, command"),
     ("report not key=value", "report", ["tables"], 2, r"argument 'tables' is not key=value"),
@@ -363,7 +363,7 @@ CLI = [
     ("llm not key=value", "llm", ["doorkey"], 2, r"argument 'doorkey' is not key=value"),
     ("llm unknown task space", "llm", ["task_space=doorkeys", "llm.mode=replay"], 2, r"doorkeys"),
     # experiments.evaluate
-    ("evaluate no run", "evaluate", ["run={tmp}/none"], 1, r"not a run folder of experiments.run \(no config.yaml\)"),
+    ("evaluate no run", "evaluate", ["run={tmp}/none"], 2, r"not a run folder of experiments.run \(no config.yaml\)"),
     ("evaluate episodes=0", "evaluate", ["run={tmp}", "episodes=0"], 2, r"episodes must be a positive int, got '0'"),
     ("evaluate greedy=maybe", "evaluate", ["run={tmp}", "greedy=maybe"], 2, r"greedy must be true or false"),
     ("evaluate bad run config", "evaluate", ["run={tmp}/badrun"], 2, r"run config .*: invalid YAML"),

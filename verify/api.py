@@ -174,20 +174,17 @@ def has_masks(subs: Sequence[SubtaskFormulas]) -> bool:
                               for s in subs)
 
 
-#: task spaces whose mask checks are not in the default list (too slow for now; run them with `checks`)
-MASK_CHECKS_OFF_BY_DEFAULT = tuple(fm.MODELS)
 
-
-def default_checks(subs: Sequence[SubtaskFormulas], task_space: str | None = None) -> list[tuple[str, int | None]]:
+def default_checks(subs: Sequence[SubtaskFormulas]) -> list[tuple[str, int | None]]:
     """The paper's five for what the spec has, then the mask checks when every subtask has its masks
-    (mask liveness per subtask, subtask order) unless the task space is in MASK_CHECKS_OFF_BY_DEFAULT."""
+    (mask liveness per subtask, subtask order)."""
     out: list[tuple[str, int | None]] = []
     for i, st in enumerate(subs):
         out += [("completion_correctness", i), ("completion_nontriviality", i)]
         if st.proximity is not None:
             out += [("proximity_correctness", i), ("proximity_nontriviality", i)]
     out.append(("maximal_reward", None))
-    if has_masks(subs) and task_space not in MASK_CHECKS_OFF_BY_DEFAULT:
+    if has_masks(subs):
         out += [("mask_liveness", i) for i in range(len(subs))] + [("subtask_order", None)]
     return out
 
@@ -238,14 +235,7 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     config = config or VerifyConfig()
     spec = _resolve_spec(spec)
     space, subs = subtask_formulas(spec)
-    notes_checks = []
-    if checks is None:
-        checks = default_checks(subs, space.name)
-        if has_masks(subs) and space.name in MASK_CHECKS_OFF_BY_DEFAULT:
-            notes_checks.append(f"{space.name}: the masks were not verified (mask_liveness, subtask_order are off by "
-                                "default for this task space; run them with only=mask_liveness,subtask_order)")
-    else:
-        checks = [(str(a), b) for a, b in checks]
+    checks = default_checks(subs) if checks is None else [(str(a), b) for a, b in checks]
     for name, idx in checks:
         if name not in SPEC_NAMES:
             raise ValueError(f"unknown specification {name!r}; known: {', '.join(SPEC_NAMES)}")
@@ -260,7 +250,7 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
         results.append(r)
         if progress is not None:
             progress(k + 1, len(checks), r)
-    warnings = list(notes) + notes_checks
+    warnings = list(notes)
     for r in results:
         if r.verdict == "inconclusive":
             sub = "" if r.subtask is None else f" subtask {r.subtask}"

@@ -197,7 +197,7 @@ class Checker:
             self.solver.pop()
 
     def _exists_n(self, prop, timeout_s: float, n: int | None = None, models: list | None = None,
-                  blocked: Sequence = ()):
+                  blocked: Sequence = (), prefer: Sequence = ()):
         """(verdict, solutions found, first model) for an exists-N-distinct spec.
 
         Models with a nominal sub-model (`existential_constraints`, Fetch) answer existential specs
@@ -213,7 +213,10 @@ class Checker:
         `neighbour_hints(model)` instead: after each solution, assumption literals for the same
         plan one step later and for the same layout, each tried with a fifth of the remaining
         budget before the unrestricted query (dropped once unsatisfiable, replaced after the next
-        solution), so a solution rarely needs a new plan searched from scratch."""
+        solution), so a solution rarely needs a new plan searched from scratch.
+        `prefer`: extra constraints (a list of Bool) tried first under one assumption with half
+        of the remaining budget and dropped for good once that fails: solutions the caller can reuse
+        for more checks when they exist, never a condition of the verdict."""
         n = self.N if n is None else n
         deadline = time.monotonic() + timeout_s
         found, first = 0, None
@@ -232,17 +235,21 @@ class Checker:
         blocks.extend(blocked)  # solutions found elsewhere, already counted by the caller
         try:
             solver.add(prop, *blocks)
+            if prefer:
+                lit = z3.Bool("prefer")
+                solver.add(z3.Implies(lit, z3.And(list(prefer))))
+                hints.insert(0, lit)
             while found < n:
                 r = None
                 for lit in list(hints):
                     # a neighbour hint gets a fifth of what is left: a hard query under it must not
                     # eat the budget of the unrestricted query that decides the verdict
-                    cap = deadline if not str(lit).startswith("near_") else (
-                        time.monotonic() + 0.2 * max(0.0, deadline - time.monotonic()))
+                    share = 0.2 if str(lit).startswith("near_") else 0.5 if str(lit) == "prefer" else 1.0
+                    cap = time.monotonic() + share * max(0.0, deadline - time.monotonic())
                     r = self._check(cap, solver, lit)
                     if r == z3.sat:
                         break
-                    if r == z3.unsat:
+                    if r == z3.unsat or str(lit) == "prefer":
                         hints.remove(lit)
                 if r != z3.sat:
                     r = self._check(deadline, solver)
@@ -524,8 +531,13 @@ class Checker:
                                              and self._combined_cache[1] < self.N):
             models: list = []
             H, k = self.m.H, len(self.subtasks)
+            # Fetch (a nominal sub-model): its first witnesses need not complete the last psi while
+            # ticked, and preferring ones that do lets this query answer every mask_liveness(i)
+            # (PickAndPlace: 31 s in all instead of 46 s). MiniGrid's witnesses already do, and the
+            # preference there only slows the search (LockedRoom maximal reward 3.4 s -> 18 s).
+            prefer = [self._completes_ticked(i) for i in range(k)] if self._ex_base is not None else []
             v, found, _ = self._exists_n(z3.And(self.masked() + [self.m.goal_at[H - 1], self._persist(range(k))]),
-                                         timeout_s, models=models)
+                                         timeout_s, models=models, prefer=prefer)
             self._combined_cache = (v, found, models)
         return self._combined_cache
 

@@ -23,7 +23,7 @@ import os
 import sys
 from pathlib import Path
 
-from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_float, parse_int, parse_list, run
+from mrbt_jax.cli import InputError, UsageError, key_values, parse_bool, parse_float, parse_int, parse_list, run
 from mrbt_jax.spec_files import spec_for_name
 from verify.api import VerifyConfig, verify_spec
 
@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         checks = parse_only(args.get("only"))
     except ValueError as e:
-        raise SystemExit(f"only: {e}") from None
+        raise UsageError(f"only={args['only']}: {e}") from None
     if checks == []:  # `only=,`: nothing to check must not read as verified
         raise UsageError(f"only={args['only']!r} names no check; give spec names such as "
                          "only=completion_correctness:0,maximal_reward")
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         spec = load_spec(path)
     except SpecError as e:
-        raise SystemExit(f"error: {e}") from None
+        raise InputError(str(e)) from None
     print(f"verifying {path} ({spec.task_space}, {len(spec.subtasks)} subtasks) with H={config.horizon}, "
           f"N={config.n_distinct}, timeout {config.timeout_s:g} s per check", flush=True)
 
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = verify_spec(spec, config, checks=checks, progress=progress)
     except ValueError as e:  # an unknown specification or subtask in only=
-        raise SystemExit(f"error: {e}") from None
+        raise InputError(str(e)) from None
     print()
     print(report.table())
     for w in report.warnings:

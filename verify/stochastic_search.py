@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import BOX, DOOR, KEY
-from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_int, parse_int_list, run
+from mrbt_jax.cli import InputError, UsageError, key_values, parse_choice, parse_int, parse_int_list, run
 
 #: the drop's uniform draw: below any drop probability (drop when eligible) and above (no drop)
 DRAWS = (0.0, 0.99)
@@ -222,7 +222,7 @@ def main(argv=None):
         spec_path = args.get("spec") or spec_for_task_space(env.task_space.name)
         spec = load_spec(spec_path)
     except (ValueError, FileNotFoundError) as e:  # no spec for the env, or a bad spec file (SpecError)
-        raise SystemExit(f"error: {e}") from None
+        raise InputError(str(e)) from None
     out = Path(args.get("out", f"results/verify/{name}-stochastic-search.json"))
     report = {"env": name, "spec": str(spec_path),
               "ablation": ablation, "draws": DRAWS, "runs": []}

@@ -1,6 +1,7 @@
 """Bad input to the command-line tools ends in one "error: ..." line (SystemExit), never in a
 traceback from deep inside JAX, and nothing is trained or written first. A bad command line (a
-key, a value) is a usage error: exit status 2 (mrbt_jax.cli); a bad file keeps status 1."""
+key, a value) is a usage error and a bad input file or folder an input error: exit status 2 for
+both (mrbt_jax.cli), leaving status 1 to work that failed."""
 
 from __future__ import annotations
 
@@ -16,11 +17,9 @@ from verify import stochastic_search
 def _exit_message(fn, argv) -> str:
     with pytest.raises(SystemExit) as e:
         fn(argv)
-    if isinstance(e.value, UsageError):
-        assert e.value.code == 2
-        return str(e.value)
-    assert isinstance(e.value.code, str), e.value.code  # printed by Python, status 1
-    return e.value.code
+    assert isinstance(e.value, UsageError), f"{type(e.value).__name__}: {e.value.code!r}"  # InputError is one
+    assert e.value.code == 2
+    return str(e.value)
 
 
 @pytest.mark.parametrize("argv, message", [

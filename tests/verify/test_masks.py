@@ -139,16 +139,17 @@ def test_doorkey_mutants_fail_with_a_diagnosis_at_training_scale():
     assert "never gets past subtask 0 ('open door')" in order.detail or "no initial state" in order.detail
 
 
-def test_report_runs_mask_checks_by_default_for_minigrid_only():
+def test_report_runs_mask_checks_by_default_when_every_subtask_has_masks():
     from verify.api import default_checks, subtask_formulas
 
     space, subs = subtask_formulas(load_spec("experiments/specs/doorkey.yaml"))
-    names = [n for n, _ in default_checks(subs, space.name)]
+    names = [n for n, _ in default_checks(subs)]
     assert names.count("mask_liveness") == 3 and names[-1] == "subtask_order"
     space, subs = subtask_formulas(load_spec("experiments/specs/pickandplace.yaml"))
-    assert "mask_liveness" not in [n for n, _ in default_checks(subs, space.name)]
+    names = [n for n, _ in default_checks(subs)]
+    assert names.count("mask_liveness") == 2 and names[-1] == "subtask_order"
     partial = [SubtaskFormulas(s.name, s.completion, s.proximity) for s in subs]  # the LLM loop's partial specs
-    assert "mask_liveness" not in [n for n, _ in default_checks(partial, "doorkey")]
+    assert "mask_liveness" not in [n for n, _ in default_checks(partial)]
 
 
 @pytest.mark.slow

@@ -66,6 +66,7 @@ TYPE_ERRORS = [
 ]
 
 F, P = "fail", "pass"
+R = "rejected"  # fail or inconclusive: either rejects the spec under the default inconclusive=reject
 VERDICTS = [
     # -- formula mutants, DoorKey --------------------------------------------------------------
     ("dk psi0 constant true", mutate("doorkey", {(0, "completion"): "True"}),
@@ -137,6 +138,15 @@ VERDICTS = [
      {("completion_nontriviality", 1): F}),
     ("ds phi0 constant false", mutate("dronesupplier", {(0, "proximity"): "False"}),
      {("proximity_correctness", 0): F}),
+    # -- PickAndPlace ----------------------------------------------------------------------------
+    # KNOWN GAP (a false pass, as the DoorKey one): ten reset states exist from which carrying the
+    # block straight up still completes "move to target" under its masks
+    ("known gap: pp nav1 only up", mutate("pickandplace", {(1, "navigate_mask"): ["+z"]}),
+     {("mask_liveness", 1): P, ("subtask_order", None): P}),
+    # no move at the block: the grip cannot come down to it; on the 2-core CPU Z3 did not decide it
+    # within 60 s, and an inconclusive verdict rejects the spec by default as a failure does
+    ("pp interact0 only open/close", mutate("pickandplace", {(0, "interact_mask"): ["open", "close"]}),
+     {("mask_liveness", 0): R}),
 ]
 
 
@@ -160,13 +170,17 @@ def test_verdict_mutants(case):
     _, spec, expected = case
     t0 = time.monotonic()
     rep = verify_spec(load_spec(spec), VerifyConfig(), checks=list(expected))
-    got = {(r.spec, r.subtask): r.verdict for r in rep.results}
+    got = {(r.spec, r.subtask): R if r.verdict in (F, "inconclusive") and expected.get((r.spec, r.subtask)) == R
+           else r.verdict for r in rep.results}
     assert got == expected, rep.table()
     assert time.monotonic() - t0 < TIME_BOUND_S
     for r in rep.results:
         if r.verdict == F:  # a failure explains itself
             assert r.debug_prompt and r.detail
-    assert rep.status == ("failed" if F in expected.values() else "verified")
+    if R in expected.values():
+        assert rep.status in ("failed", "inconclusive")
+    else:
+        assert rep.status == ("failed" if F in expected.values() else "verified")
 
 
 def test_the_known_gap_is_a_real_gap():
