@@ -15,8 +15,9 @@ CPU runs are pinned to one core each (`cores`: how many, or which) and made sing
 (XLA:CPU's Eigen pool, OpenMP), so that runs do not compete; runs wait for a free core.
 `@accelerator` runs use JAX's default backend, are not pinned and do not take a core; at most
 `accelerator_runs` of them go at once (one program fills a GPU; more only share it).
-At `time_limit` seconds every run still going gets SIGINT (its last checkpoint stays; SIGKILL 30 s
-later), and the command exits with status 3; 0 when every run finished, 1 when one failed.
+At `time_limit` seconds, or on SIGINT / SIGTERM to this command (Ctrl-C, `kill`), every run still
+going gets SIGINT (its last checkpoint stays; SIGKILL 30 s later), the summary is printed and the
+command exits with status 3; 0 when every run finished, 1 when one failed.
 `prune=latest` keeps only each run's latest checkpoint and drops the checkpoints of finished runs
 (what is needed to resume, and no more to move between machines).
 """
@@ -196,35 +197,46 @@ def main(argv=None) -> int:
     free = list(cores)
     t0 = last_status = time.monotonic()
     stopping_since = None
+    # SIGINT / SIGTERM (Ctrl-C, kill, a batch system's stop) end the study as the time limit does:
+    # the runs get SIGINT and GRACE_S seconds, then the summary is printed and the checkpoints pruned
+    stop_requested = []
+    previous = {sig: signal.signal(sig, lambda signum, _frame: stop_requested.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     print(f"{len(jobs)} runs, {len(cores)} cores, out {out}", flush=True)
-    while True:
-        for j in jobs:
-            if j.state == "running" and j.proc.poll() is not None:
-                j.rc = j.proc.returncode
-                finished = (out / j.name / "final_eval.json").exists()
-                j.state = "finished" if finished and j.rc == 0 else "stopped" if stopping_since else "failed"
-                if j.core is not None:
-                    free.append(j.core)
-        if stopping_since is None:
-            for j, core in to_start(jobs, free, slots):
-                start(j, out, core)
-        if not any(j.state == "running" for j in jobs) and (stopping_since or not any(
-                j.state == "waiting" for j in jobs)):
-            break
-        now = time.monotonic()
-        if limit is not None and stopping_since is None and now - t0 >= limit:
-            stopping_since = now
+    try:
+        while True:
             for j in jobs:
-                if j.state == "running":
-                    j.proc.send_signal(signal.SIGINT)
-        if stopping_since is not None and now - stopping_since >= GRACE_S:
-            for j in jobs:
-                if j.state == "running":
-                    j.proc.kill()
-        if now - last_status >= every:
-            print(status_line(jobs, out, t0), flush=True)
-            last_status = now
-        time.sleep(0.2)
+                if j.state == "running" and j.proc.poll() is not None:
+                    j.rc = j.proc.returncode
+                    finished = (out / j.name / "final_eval.json").exists()
+                    j.state = "finished" if finished and j.rc == 0 else "stopped" if stopping_since else "failed"
+                    if j.core is not None:
+                        free.append(j.core)
+            if stopping_since is None:
+                for j, core in to_start(jobs, free, slots):
+                    start(j, out, core)
+            if not any(j.state == "running" for j in jobs) and (stopping_since or not any(
+                    j.state == "waiting" for j in jobs)):
+                break
+            now = time.monotonic()
+            if stopping_since is None and (stop_requested or (limit is not None and now - t0 >= limit)):
+                stopping_since = now
+                if stop_requested:
+                    print(f"stopping on signal {signal.Signals(stop_requested[0]).name}", flush=True)
+                for j in jobs:
+                    if j.state == "running":
+                        j.proc.send_signal(signal.SIGINT)
+            if stopping_since is not None and now - stopping_since >= GRACE_S:
+                for j in jobs:
+                    if j.state == "running":
+                        j.proc.kill()
+            if now - last_status >= every:
+                print(status_line(jobs, out, t0), flush=True)
+                last_status = now
+            time.sleep(0.2)
+    finally:  # a caller's own handlers (pytest's, an IDE's) come back
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
     for j in jobs:
         if j.state == "waiting":

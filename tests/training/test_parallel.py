@@ -65,6 +65,23 @@ def test_finished_runs_are_skipped_and_the_time_limit_stops_the_rest(tmp_path, c
     assert not (out / "slow" / "final_eval.json").exists()
 
 
+def test_sigint_stops_the_runs_like_the_time_limit_and_restores_the_handler(tmp_path, capsys):
+    import signal
+    import threading
+
+    before = signal.getsignal(signal.SIGINT)
+    jobs = _jobs(tmp_path, [f"slow {TOY} total_steps=4096"])
+    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        assert main([f"jobs={jobs}", f"out={tmp_path / 'res'}", "cores=1"]) == 3
+    finally:
+        timer.cancel()
+    table = capsys.readouterr().out
+    assert "stopping on signal SIGINT" in table and "stopped" in table
+    assert signal.getsignal(signal.SIGINT) is before
+
+
 def test_a_failing_run_is_status_1(tmp_path):
     jobs = _jobs(tmp_path, ["bad env=no_such_env total_steps=4096"])
     assert main([f"jobs={jobs}", f"out={tmp_path / 'res'}", "cores=1"]) == 1
