@@ -174,7 +174,6 @@ def has_masks(subs: Sequence[SubtaskFormulas]) -> bool:
                               for s in subs)
 
 
-
 def default_checks(subs: Sequence[SubtaskFormulas]) -> list[tuple[str, int | None]]:
     """The paper's five for what the spec has, then the mask checks when every subtask has its masks
     (mask liveness per subtask, subtask order)."""

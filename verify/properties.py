@@ -242,8 +242,8 @@ class Checker:
             while found < n:
                 r = None
                 for lit in list(hints):
-                    # a neighbour hint gets a fifth of what is left: a hard query under it must not
-                    # eat the budget of the unrestricted query that decides the verdict
+                    # a neighbour hint gets a fifth of what is left and the preference half: a hard
+                    # query under either must not eat the budget of the query that decides the verdict
                     share = 0.2 if str(lit).startswith("near_") else 0.5 if str(lit) == "prefer" else 1.0
                     cap = time.monotonic() + share * max(0.0, deadline - time.monotonic())
                     r = self._check(cap, solver, lit)

@@ -110,15 +110,9 @@ EXIT_VERIFIED, EXIT_FAILED, EXIT_USAGE, EXIT_INCONCLUSIVE = 0, 1, 2, 3
 
 
 def exit_code(argv: list[str] | None = None) -> int:
-    """main() as a process exit status: --help, usage errors (UsageError) and input errors raised
-    deeper as SystemExit(message) print their message; the last two give EXIT_USAGE."""
-    try:
-        return run(main, argv, doc=__doc__)
-    except SystemExit as e:
-        if isinstance(e.code, str):
-            print(e.code, file=sys.stderr)
-            return EXIT_USAGE
-        raise
+    """main() as a process exit status: --help, then EXIT_USAGE for a UsageError or InputError
+    (mrbt_jax.cli.run prints its one line), else the verdict's status."""
+    return run(main, argv, doc=__doc__)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -159,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = verify_spec(spec, config, checks=checks, progress=progress)
     except ValueError as e:  # an unknown specification or subtask in only=
-        raise InputError(str(e)) from None
+        raise UsageError(str(e)) from None
     print()
     print(report.table())
     for w in report.warnings:

@@ -69,23 +69,30 @@ def test_shipped_universal_specs_pass(name):
 
 
 def test_shipped_existential_specs_pass():
-    checks = [("completion_nontriviality", 0), ("proximity_nontriviality", 1), ("maximal_reward", None)]
+    checks = [("completion_nontriviality", 0), ("proximity_nontriviality", 1), ("maximal_reward", None),
+              ("mask_liveness", 0), ("mask_liveness", 1), ("subtask_order", None)]
     # H = 20 and N = 3 keep the default run short; the shipped H = 25, N = 10 runs are the slow tests
     report = verify_spec("experiments/specs/pickandplace2.yaml",
                          VerifyConfig(horizon=20, n_distinct=3, timeout_s=60.0), checks=checks)
-    assert [r.verdict for r in report.results] == ["pass"] * 3, report.table()
-    assert [r.solutions for r in report.results] == [3, 3, 3]
+    assert [r.verdict for r in report.results] == ["pass"] * 6, report.table()
+    assert [r.solutions for r in report.results] == [3] * 6
+    # maximal reward's mask-obeying witnesses answer both mask checks: its query prefers
+    # trajectories that complete every subtask while ticked (without that, the carry subtask's
+    # check needs a query of its own)
+    assert all("3 of them witnesses of subtask_order" in r.detail for r in report.results[3:5]), report.table()
     # maximal reward's witnesses reach the goal in the nominal model, where a block moves only
     # carried or falling: so the nominal model grasps and carries (it is not vacuous)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", SPACES)
-def test_shipped_specs_pass_all_five(name):
+def test_shipped_specs_pass_every_default_check(name):
     report = verify_spec(f"experiments/specs/{name}.yaml", VerifyConfig(timeout_s=60.0, inconclusive="reject"))
     assert report.passed, report.table()
-    assert len(report.results) == 9
+    assert len(report.results) == 12  # the paper's five (9 checks), mask liveness x 2, subtask order
     assert all(r.seconds < 60 for r in report.results)
+    liveness = [r for r in report.results if r.spec == "mask_liveness"]
+    assert all("10 of them witnesses of subtask_order" in r.detail for r in liveness), report.table()
 
 
 # -- known-bad formulas are caught --------------------------------------------------------------------
