@@ -1,7 +1,7 @@
 """Many experiments.run commands at once, one process per CPU core, resumable.
 
-    python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [time_limit=<s>] [out=results]
-        [prune=none|latest] [accelerator_runs=1] [status_every=60]
+    python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [cores_per_run=1] [time_limit=<s>]
+        [out=results] [prune=none|latest] [accelerator_runs=1] [status_every=60]
 
 For engines that run one program per core best (MuJoCo's C engine: each Fetch step calls the
 host), a machine of many cores trains many runs side by side this way. The jobs file has one run
@@ -11,8 +11,11 @@ goes to `<out>/<name>`, its output to `<out>/logs/<name>.log`:
 - a run with a checkpoint continues from it (`resume=`), so the same command after a time limit,
   a lost machine or on another day picks up where each run stopped;
 - otherwise the run starts.
-CPU runs are pinned to one core each (`cores`: how many, or which) and made single-threaded
-(XLA:CPU's Eigen pool, OpenMP), so that runs do not compete; runs wait for a free core.
+CPU runs are pinned to `cores_per_run` cores each (taken from `cores`: how many, or which) and
+XLA:CPU's Eigen pool and OpenMP are made single-threaded, so that runs do not compete; runs wait
+for free cores. A C-engine Fetch run steps its environments on one thread per pinned core
+(envs/fetch/hostenv.py), with the same results on any number, so `cores_per_run=2` or more
+finishes each run sooner for fewer runs at once (docs/performance.md, "Fetch on the C engine").
 `@accelerator` runs use JAX's default backend, are not pinned and do not take a core; at most
 `accelerator_runs` of them go at once (one program fills a GPU; more only share it).
 At `time_limit` seconds, or on SIGINT / SIGTERM to this command (Ctrl-C, `kill`), every run still
@@ -37,15 +40,15 @@ from pathlib import Path
 
 from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, run
 
-KEYS = ("jobs", "cores", "time_limit", "out", "prune", "accelerator_runs", "status_every")
-USAGE = ("usage: python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [time_limit=<s>] [out=results] "
-         "[prune=none|latest] [accelerator_runs=1] [status_every=60]")
+KEYS = ("jobs", "cores", "cores_per_run", "time_limit", "out", "prune", "accelerator_runs", "status_every")
+USAGE = ("usage: python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [cores_per_run=1] [time_limit=<s>] "
+         "[out=results] [prune=none|latest] [accelerator_runs=1] [status_every=60]")
 #: keys of experiments.run that this tool sets itself
 OWN_KEYS = ("name", "out", "resume", "progress")
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*\Z")
 #: seconds between SIGINT and SIGKILL at the time limit
 GRACE_S = 30.0
-# XLA:CPU's Eigen thread pool off; the core pinning keeps the remaining runtime threads on one core
+# XLA:CPU's Eigen thread pool off; the core pinning keeps the remaining runtime threads on the run's cores
 SINGLE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 
 
@@ -54,7 +57,7 @@ class Job:
     name: str
     args: list[str]
     accelerator: bool = False
-    core: int | None = None
+    cores: tuple[int, ...] = ()
     proc: subprocess.Popen | None = None
     state: str = "waiting"  # waiting | running | finished | stopped | failed | done before
     rc: int | None = None
@@ -126,31 +129,32 @@ def command_for(job: Job, out: Path) -> list[str]:
     return [sys.executable, "-m", "experiments.run", *args, "progress=false"]
 
 
-def start(job: Job, out: Path, core: int | None) -> None:
+def start(job: Job, out: Path, cores: tuple[int, ...]) -> None:
     env = dict(os.environ)
     if not job.accelerator:
         env.update(JAX_PLATFORMS="cpu", OMP_NUM_THREADS="1",
                    XLA_FLAGS=(env.get("XLA_FLAGS", "") + " " + SINGLE_THREAD).strip())
     log = open(out / "logs" / f"{job.name}.log", "a")
-    pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
+    pin = (lambda: os.sched_setaffinity(0, set(cores))) if cores else None
     job.proc = subprocess.Popen(command_for(job, out), stdout=log, stderr=subprocess.STDOUT, env=env,
                                 preexec_fn=pin, cwd=os.getcwd())
     log.close()
-    job.core, job.state = core, "running"
+    job.cores, job.state = cores, "running"
 
 
-def to_start(jobs: list[Job], free: list[int], slots: int) -> list[tuple[Job, int | None]]:
-    """The waiting jobs that start now, in file order, with their cores (taken from `free`):
-    CPU jobs while cores are free, accelerator jobs while fewer than `slots` of them run."""
+def to_start(jobs: list[Job], free: list[int], slots: int, per_run: int = 1) -> list[tuple[Job, tuple[int, ...]]]:
+    """The waiting jobs that start now, in file order, with their cores (taken from `free`, the
+    first `per_run` free ones; none for accelerator jobs): CPU jobs while that many cores are free,
+    accelerator jobs while fewer than `slots` of them run."""
     picked, accel = [], sum(j.accelerator and j.state == "running" for j in jobs)
     for j in jobs:
         if j.state != "waiting":
             continue
         if j.accelerator and accel < slots:
-            picked.append((j, None))
+            picked.append((j, ()))
             accel += 1
-        elif not j.accelerator and free:
-            picked.append((j, free.pop(0)))
+        elif not j.accelerator and len(free) >= per_run:
+            picked.append((j, tuple(free.pop(0) for _ in range(per_run))))
     return picked
 
 
@@ -180,6 +184,9 @@ def main(argv=None) -> int:
     args = key_values(argv, KEYS, required=("jobs",), usage=USAGE)
     jobs = read_jobs(Path(args["jobs"]))
     cores = parse_cores(args.get("cores", "all"))
+    per_run = parse_int("cores_per_run", args.get("cores_per_run", "1"), minimum=1)
+    if per_run > len(cores):
+        raise UsageError(f"cores_per_run={per_run}: more than the {len(cores)} cores of cores=")
     limit = parse_float("time_limit", args["time_limit"]) if "time_limit" in args else None
     if limit is not None and not limit > 0:  # also rejects nan
         raise UsageError(f"time_limit={args['time_limit']}: a number of seconds > 0")
@@ -202,7 +209,7 @@ def main(argv=None) -> int:
     stop_requested = []
     previous = {sig: signal.signal(sig, lambda signum, _frame: stop_requested.append(signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    print(f"{len(jobs)} runs, {len(cores)} cores, out {out}", flush=True)
+    print(f"{len(jobs)} runs, {len(cores)} cores ({per_run} per run), out {out}", flush=True)
     try:
         while True:
             for j in jobs:
@@ -210,11 +217,10 @@ def main(argv=None) -> int:
                     j.rc = j.proc.returncode
                     finished = (out / j.name / "final_eval.json").exists()
                     j.state = "finished" if finished and j.rc == 0 else "stopped" if stopping_since else "failed"
-                    if j.core is not None:
-                        free.append(j.core)
+                    free.extend(j.cores)
             if stopping_since is None:
-                for j, core in to_start(jobs, free, slots):
-                    start(j, out, core)
+                for j, cores_of_run in to_start(jobs, free, slots, per_run):
+                    start(j, out, cores_of_run)
             if not any(j.state == "running" for j in jobs) and (stopping_since or not any(
                     j.state == "waiting" for j in jobs)):
                 break

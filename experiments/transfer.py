@@ -16,7 +16,8 @@ envs/quadrotor/expert.py (not a policy of the run): the ceiling that the flight 
 since that planner always succeeds on the grid. Episode keys depend on the seed and the
 setting, not the ablation, so all ablations of a seed fly the same missions and door layouts.
 `workers=N` flies the (setting, run) batches in N processes (each loads the run folder once);
-the results equal those of one process, since every batch has its own keys.
+the results equal those of one process, since every batch has its own keys. Each flown batch is
+kept in <out>/batches/, so the same command after a stop flies only the batches still missing.
 
 Writes <out>/transfer.json, <out>/transfer.md (success, collisions, limits, mean flight time per
 seed and mean over seeds, beside the paper's AirSim numbers), <out>/transfer_wind.png (success
@@ -333,6 +334,52 @@ class Flights:
         return {"row": row, "trace": trace}
 
 
+class BatchStore:
+    """Each flown batch's row as <out>/batches/<setting>-<run>.json, so that a study stopped part way
+    (a time limit, a lost machine) flies only what is missing when run again with the same arguments.
+    A row is reused only when everything that decides its episodes is the same: the checkpoint, the
+    setting's disturbance and key drop, the arguments a batch depends on, and a hash of the run's
+    policy parameters (so another run folder written to the same `out` never passes for this one)."""
+
+    KEYS = ("episodes", "masks", "greedy", "seed", "time_limit")
+
+    def __init__(self, folder: Path, args: dict, updates: int, settings, labels, params):
+        import hashlib
+
+        import jax
+
+        self.folder, self.labels, self.settings = folder, labels, settings
+        self.common = {"updates": int(updates), **{k: args[k] for k in self.KEYS}}
+        leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(params)]
+        self.policy = [hashlib.sha256(b"".join(np.ascontiguousarray(x[i]).tobytes() for x in leaves)).hexdigest()[:16]
+                       for i in range(len(labels))]
+
+    def _key(self, task) -> tuple[Path, dict]:
+        si, i, _ = task
+        name, dist, drop = self.settings[si]
+        who = "expert" if i is None else f"run{i}-{self.labels[i][0]}-seed{self.labels[i][1]}"
+        slug = "".join(c if c.isalnum() else "_" for c in name)
+        key = {**self.common, "setting": name, "disturbance": dataclasses.asdict(dist), "drop_prob": drop,
+               "batch": who, "policy": None if i is None else self.policy[i]}
+        return self.folder / f"{si}-{slug}-{who}.json", json.loads(json.dumps(key))
+
+    def get(self, task) -> dict | None:
+        path, key = self._key(task)
+        try:
+            saved = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        return saved["row"] if isinstance(saved, dict) and saved.get("key") == key and "row" in saved else None
+
+    def put(self, task, flown: dict) -> dict:
+        path, key = self._key(task)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"key": key, "row": flown["row"]}, indent=1))
+        tmp.replace(path)
+        return flown
+
+
 _WORKER: Flights | None = None
 
 
@@ -363,16 +410,27 @@ def run_study(args, run_dir, world, study, rs, updates, spec, spec_path, labels)
               "paper": {a: {"deterministic": v[0], "stochastic": v[1]} for a, v in PAPER.items()}, "settings": {}}
     tasks = [(si, i, bool(args["gif"] and si == 0 and i == gif_run))
              for si in range(len(settings)) for i in [*range(len(labels)), *([None] if args["expert"] else [])]]
-    if args["workers"] > 1:
+    batches = BatchStore(out_dir / "batches", args, updates, settings, labels, rs.params)
+    flown = {t: {"row": row, "trace": None} for t in tasks if not t[2] and (row := batches.get(t)) is not None}
+    if flown:
+        print(f"{len(flown)} of {len(tasks)} batches already flown ({batches.folder})", file=sys.stderr, flush=True)
+    # slowest first (Task and RBT policies fly until a limit), so the last batches to finish are short
+    todo = sorted((t for t in tasks if t not in flown), key=lambda t: t[1] is None or labels[t[1]][0] not in
+                  ("task", "rbt"))
+    if args["workers"] > 1 and len(todo) > 1:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # spawn, not fork: a forked JAX runtime is not safe to use
         with ProcessPoolExecutor(args["workers"], mp_context=multiprocessing.get_context("spawn"),
                                  initializer=_start_worker, initargs=(args, run_dir)) as pool:
-            flown = list(pool.map(_fly_in_worker, tasks))
+            futures = {pool.submit(_fly_in_worker, t): t for t in todo}
+            for f in as_completed(futures):
+                flown[futures[f]] = batches.put(futures[f], f.result())
     else:
-        flown = [flights.fly(*t) for t in tasks]
+        for t in todo:
+            flown[t] = batches.put(t, flights.fly(*t))
+    flown = [flown[t] for t in tasks]
     trace = None
     for si, (name, dist, drop) in enumerate(settings):
         per_run = [f["row"] for t, f in zip(tasks, flown) if t[0] == si]

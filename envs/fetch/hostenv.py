@@ -15,12 +15,18 @@ The callback is a pure function of its inputs: the physical state it carries (qp
 solver's warm start, `qacc_warmstart`) is all MuJoCo reads from one step to the next for this
 model (no activations, no plugins), so a step does not depend on which scratch MjData computes it.
 Precision: the state is float32 between actions (as on MJX); the C engine integrates in float64.
-Under `vmap` the callback receives the whole batch and steps it in a loop.
+Under `vmap` the callback receives the whole batch and steps it on one thread per core this process
+may use (`os.sched_getaffinity`; MuJoCo releases the GIL in `mj_step`), each thread a contiguous
+share of the environments on its own scratch MjData. Which thread steps an environment does not
+change its result, so a run is bit-identical on any number of cores; experiments.parallel's
+`cores_per_run` gives each run several.
 """
 
 from __future__ import annotations
 
+import os
 import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -61,35 +67,58 @@ def _give_back(d) -> None:
         _pool.append(d)
 
 
-def host_substeps(qpos, qvel, warm, mocap_pos, ctrl):
-    """N_SUBSTEPS C-engine steps for every environment of a batch (any leading shape).
+_stepping_pools: dict[int, ThreadPoolExecutor] = {}
+
+
+def stepping_threads() -> int:
+    """Threads a batch is stepped on: one per core this process may use."""
+    return len(os.sched_getaffinity(0))
+
+
+def _stepping_pool(threads: int) -> ThreadPoolExecutor:
+    with _pool_lock:
+        if threads not in _stepping_pools:
+            _stepping_pools[threads] = ThreadPoolExecutor(threads, thread_name_prefix="mujoco-step")
+        return _stepping_pools[threads]
+
+
+def host_substeps(qpos, qvel, warm, mocap_pos, ctrl, threads: int | None = None):
+    """N_SUBSTEPS C-engine steps for every environment of a batch (any leading shape), on `threads`
+    threads (default `stepping_threads()`; never more than there are environments).
 
     Returns (qpos, qvel, qacc_warmstart) as float32 arrays of the input shapes."""
-    model, d = M.load_model(), _borrow()
-    try:
-        return _step_batch(model, d, qpos, qvel, warm, mocap_pos, ctrl)
-    finally:
-        _give_back(d)
-
-
-def _step_batch(model, d, qpos, qvel, warm, mocap_pos, ctrl):
-    import mujoco
-
     shape = qpos.shape[:-1]
     qpos, qvel, warm = (np.asarray(x, np.float64).reshape(-1, x.shape[-1]) for x in (qpos, qvel, warm))
     mocap_pos = np.asarray(mocap_pos, np.float64).reshape(-1, M.NMOCAP, 3)
     ctrl = np.asarray(ctrl, np.float64).reshape(-1, M.NU)
     n = qpos.shape[0]
     # separate C-contiguous outputs: XLA may read callback results as raw buffers
-    out_qpos, out_qvel, out_warm = np.empty((n, M.NQ), np.float32), np.empty((n, M.NV), np.float32), \
-        np.empty((n, M.NV), np.float32)
-    for i in range(n):
-        mujoco.mj_resetData(model, d)
-        d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos[i], qvel[i], warm[i]
-        d.mocap_pos[:], d.ctrl[:] = mocap_pos[i], ctrl[i]
-        mujoco.mj_step(model, d, nstep=C.N_SUBSTEPS)
-        out_qpos[i], out_qvel[i], out_warm[i] = d.qpos, d.qvel, d.qacc_warmstart
-    return (out_qpos.reshape(shape + (M.NQ,)), out_qvel.reshape(shape + (M.NV,)), out_warm.reshape(shape + (M.NV,)))
+    out = (np.empty((n, M.NQ), np.float32), np.empty((n, M.NV), np.float32), np.empty((n, M.NV), np.float32))
+    threads = min(n, stepping_threads() if threads is None else threads)
+    shares = np.array_split(np.arange(n), max(threads, 1))
+    if len(shares) == 1:
+        _step_share(shares[0], qpos, qvel, warm, mocap_pos, ctrl, out)
+    else:
+        pool = _stepping_pool(len(shares))
+        for f in [pool.submit(_step_share, i, qpos, qvel, warm, mocap_pos, ctrl, out) for i in shares]:
+            f.result()
+    return tuple(o.reshape(shape + o.shape[-1:]) for o in out)
+
+
+def _step_share(indices, qpos, qvel, warm, mocap_pos, ctrl, out) -> None:
+    """Step the environments `indices` on one scratch MjData, writing rows of `out`."""
+    import mujoco
+
+    model, d = M.load_model(), _borrow()
+    try:
+        for i in indices:
+            mujoco.mj_resetData(model, d)
+            d.qpos[:], d.qvel[:], d.qacc_warmstart[:] = qpos[i], qvel[i], warm[i]
+            d.mocap_pos[:], d.ctrl[:] = mocap_pos[i], ctrl[i]
+            mujoco.mj_step(model, d, nstep=C.N_SUBSTEPS)
+            out[0][i], out[1][i], out[2][i] = d.qpos, d.qvel, d.qacc_warmstart
+    finally:
+        _give_back(d)
 
 
 def _host_substeps(physics: HostPhysics, mocap_pos, ctrl) -> HostPhysics:
@@ -126,4 +155,4 @@ class HostFetchEnv(FetchEnv):
         return _host_substeps(physics, cmd.mocap_pos, cmd.ctrl)
 
 
-__all__ = ["HostFetchEnv", "HostPhysics", "host_substeps"]
+__all__ = ["HostFetchEnv", "HostPhysics", "host_substeps", "stepping_threads"]

@@ -110,7 +110,8 @@ def test_bad_arguments(tmp_path):
                          ("time_limit=-1", "time_limit=-1"), ("prune=all", "prune"),
                          ("cores=0", "cores"), ("cores=100000", "usable cores"),
                          ("status_every=0", "status_every"), ("colors=2", "unknown key"),
-                         ("accelerator_runs=0", "accelerator_runs")):
+                         ("accelerator_runs=0", "accelerator_runs"), ("cores_per_run=0", "cores_per_run"),
+                         ("cores_per_run=100000", "more than the")):
         with pytest.raises(UsageError, match=message):
             main([f"jobs={jobs}", arg, f"out={tmp_path / 'res'}"])
     allowed = sorted(os.sched_getaffinity(0))
@@ -129,13 +130,24 @@ def test_accelerator_marker_is_parsed(tmp_path):
 def test_scheduling_fills_free_cores_and_accelerator_slots_in_file_order():
     jobs = [Job("g1", [], True), Job("c1", []), Job("g2", [], True), Job("c2", []), Job("c3", [])]
     free = [4, 7]
-    started = [(j.name, core) for j, core in to_start(jobs, free, slots=1)]
-    assert started == [("g1", None), ("c1", 4), ("c2", 7)] and free == []
+    started = [(j.name, cores) for j, cores in to_start(jobs, free, slots=1)]
+    assert started == [("g1", ()), ("c1", (4,)), ("c2", (7,))] and free == []
     for j in jobs[:2] + jobs[3:4]:
         j.state = "running"
     assert to_start(jobs, [], slots=1) == []  # g2 waits for g1's slot, c3 for a core
     jobs[0].state = "finished"
-    assert [(j.name, c) for j, c in to_start(jobs, [4], slots=1)] == [("g2", None), ("c3", 4)]
+    assert [(j.name, c) for j, c in to_start(jobs, [4], slots=1)] == [("g2", ()), ("c3", (4,))]
+
+
+def test_scheduling_gives_each_cpu_run_cores_per_run_cores():
+    jobs = [Job("c1", []), Job("g1", [], True), Job("c2", []), Job("c3", [])]
+    free = [1, 2, 3, 4, 5]
+    started = [(j.name, cores) for j, cores in to_start(jobs, free, slots=1, per_run=2)]
+    assert started == [("c1", (1, 2)), ("g1", ()), ("c2", (3, 4))] and free == [5]
+    for j in jobs[:3]:
+        j.state = "running"
+    assert to_start(jobs, free, slots=1, per_run=2) == []  # c3 waits: one core free, two needed
+    assert [(j.name, c) for j, c in to_start(jobs, free + [9], slots=1, per_run=2)] == [("c3", (5, 9))]
 
 
 def test_shipped_study_files_are_valid_runs():

@@ -60,6 +60,29 @@ def test_host_substeps_batches_keep_order():
         np.testing.assert_array_equal(a[0], b)
 
 
+def test_threaded_stepping_is_bit_identical_to_one_thread():
+    """Threads step contiguous shares on their own MjData; a run must not depend on the core count."""
+    import os
+
+    from envs.fetch.hostenv import stepping_threads
+
+    assert stepping_threads() == len(os.sched_getaffinity(0))
+    rng = np.random.default_rng(2)
+    n = 7  # shares of 3, 2, 2 on three threads
+    qpos = np.tile(np.array([1.30, 0.80, C.BLOCK_REST_Z, 1, 0, 0, 0, 0, 0, 0, 0.05, 0.05], np.float32), (n, 1))
+    qpos[:, :2] += rng.uniform(-0.03, 0.03, (n, 2)).astype(np.float32)
+    qvel = rng.normal(0, 0.05, (n, M.NV)).astype(np.float32)
+    warm = np.zeros((n, M.NV), np.float32)
+    mocap = (np.tile(M.GRIP_HOME, (n, M.NMOCAP, 1)) + rng.normal(0, 0.03, (n, M.NMOCAP, 3))).astype(np.float32)
+    ctrl = np.full((n, M.NU), C.FINGER_CLOSED_CTRL, np.float32)
+    one = host_substeps(qpos, qvel, warm, mocap, ctrl, threads=1)
+    for threads in (3, 7, 64):
+        many = host_substeps(qpos, qvel, warm, mocap, ctrl, threads=threads)
+        for a, b in zip(one, many):
+            np.testing.assert_array_equal(a, b)
+    assert len({row.tobytes() for row in one[0]}) == n  # every env moved differently
+
+
 @pytest.mark.parametrize("stochastic", [False, True])
 def test_jitted_steps_track_the_cengine_batch(stochastic):
     """Same actions and keys as the C-engine batch (which keeps one float64 MjData per env): the

@@ -142,3 +142,25 @@ def test_expert_flies_the_mission():
     assert (det["outcome"] == SUCCESS).all(), summarize(det)
     assert (sto["outcome"] == SUCCESS).all(), summarize(sto)
     assert 15.0 < det["flight_time"].mean() < 80.0
+
+
+@pytest.mark.slow
+def test_a_stopped_study_flies_only_the_missing_batches(mrbt_run_folder, tmp_path, monkeypatch):
+    """Flown batches are kept in <out>/batches/; running the same command again reuses them (and
+    only them: another episode count, or a changed file, is flown anew)."""
+    out = tmp_path / "out"
+    args = [f"run={mrbt_run_folder}", "episodes=1", "time_limit=20", "settings=deterministic", "gif=false",
+            "expert=true", f"out={out}"]
+    first = transfer.main(args)
+    saved = sorted(p.name for p in (out / "batches").iterdir())
+    assert saved == ["0-deterministic-expert.json", "0-deterministic-run0-mrbt-seed0.json"]
+    flown = []
+    real_fly = transfer.Flights.fly
+    monkeypatch.setattr(transfer.Flights, "fly", lambda self, *t, **kw: flown.append(t) or real_fly(self, *t, **kw))
+    again = transfer.main(args)
+    assert flown == [] and again["settings"] == first["settings"]
+    (out / "batches" / "0-deterministic-expert.json").write_text("{not json")
+    transfer.main(args)
+    assert flown == [(0, None, False)]  # the damaged batch, nothing else
+    transfer.main(args[:1] + ["episodes=2"] + args[2:])
+    assert len(flown) == 3  # a different episode count matches no saved batch
