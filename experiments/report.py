@@ -481,8 +481,8 @@ FETCH_LINES = {"paper_vec": "C engine, paper's update", "fast": "C engine, fast 
 
 def headline_rows(rows: list[dict]) -> dict[tuple, list[dict]]:
     """{(task space, stochastic, line, ablation): rows, one per seed}. A seed run twice in the same
-    setting (the default command's MRBT seeds beside the ablation study) counts once: the run of
-    the larger program, where every ablation shares it."""
+    setting (the default command's MRBT seeds beside the ablation study, or a study run again)
+    counts once: the run of the larger program, where every ablation shares it, then the later run."""
     cells: dict[tuple, dict[int, dict]] = {}
     for r in rows:
         line = headline_line(r)
@@ -490,9 +490,13 @@ def headline_rows(rows: list[dict]) -> dict[tuple, list[dict]]:
             continue
         key = (r["task_space"], is_true(r["stochastic"]), line, r["ablation"])
         seed, kept = int(r["seed"]), cells.setdefault(key, {})
-        if seed not in kept or int(r["runs_in_program"] or 0) > int(kept[seed]["runs_in_program"] or 0):
+        if seed not in kept or _preference(r) > _preference(kept[seed]):
             kept[seed] = r
     return {k: [v[s] for s in sorted(v)] for k, v in cells.items()}
+
+
+def _preference(row: dict) -> tuple:
+    return int(row["runs_in_program"] or 0), row["date"], row["run_id"]
 
 
 def seed_stats(rows: list[dict], column: str = "final_eval_success") -> dict:

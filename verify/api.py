@@ -40,6 +40,8 @@ class VerifyConfig:
     induction: bool = True  # try one-step induction before bounded search for universal specs
     symmetry: str = "auto"  # auto: fix LockedRoom's colouring when no formula names a colour | off
     seed: int = 0
+    trap_seeds: int = 4  # mask_traps: the explicit-state search from reset seeds 0..trap_seeds-1 (0: not run)
+    trap_max_states: int = 200_000  # mask_traps: states per search before it stops (inconclusive)
 
     def __post_init__(self):
         if self.inconclusive not in INCONCLUSIVE_POLICIES:
@@ -54,6 +56,10 @@ class VerifyConfig:
             raise ValueError("n_distinct must be >= 1")
         if not self.timeout_s > 0:
             raise ValueError("timeout_s must be > 0")
+        if self.trap_seeds < 0:
+            raise ValueError("trap_seeds must be >= 0")
+        if self.trap_max_states < 1:
+            raise ValueError("trap_max_states must be >= 1")
 
 
 @dataclasses.dataclass
@@ -174,9 +180,31 @@ def has_masks(subs: Sequence[SubtaskFormulas]) -> bool:
                               for s in subs)
 
 
-def default_checks(subs: Sequence[SubtaskFormulas]) -> list[tuple[str, int | None]]:
+#: the universal mask check: explicit-state search of the MiniGrid env under the compiled tree
+TRAP_SPEC = "mask_traps"
+CHECK_NAMES = (*SPEC_NAMES, TRAP_SPEC)
+
+
+def explicit_env(task_space: str):
+    """The JAX env that the trap search steps for a MiniGrid task space (deterministic dynamics),
+    None where there is none (Fetch: continuous states)."""
+    size = mm.doorkey_size(task_space)
+    if size is not None:
+        from envs.minigrid.doorkey import DoorKey
+
+        return DoorKey(size=size)
+    if task_space in ("lockedroom", "dronesupplier"):
+        import envs
+
+        return envs.make(task_space)
+    return None
+
+
+def default_checks(subs: Sequence[SubtaskFormulas], space: TaskSpace | None = None,
+                   config: VerifyConfig | None = None) -> list[tuple[str, int | None]]:
     """The paper's five for what the spec has, then the mask checks when every subtask has its masks
-    (mask liveness per subtask, subtask order)."""
+    (mask liveness per subtask, subtask order, and for MiniGrid task spaces with config.trap_seeds
+    > 0 the trap search)."""
     out: list[tuple[str, int | None]] = []
     for i, st in enumerate(subs):
         out += [("completion_correctness", i), ("completion_nontriviality", i)]
@@ -185,7 +213,77 @@ def default_checks(subs: Sequence[SubtaskFormulas]) -> list[tuple[str, int | Non
     out.append(("maximal_reward", None))
     if has_masks(subs):
         out += [("mask_liveness", i) for i in range(len(subs))] + [("subtask_order", None)]
+        traps = (config or VerifyConfig()).trap_seeds > 0
+        if traps and space is not None and (space.name in mm.MODELS or mm.doorkey_size(space.name) is not None):
+            out.append((TRAP_SPEC, None))
     return out
+
+
+def trap_check(spec, space: TaskSpace, subs: Sequence[SubtaskFormulas], config: VerifyConfig) -> CheckResult:
+    """mask_traps: from every state that a mask-obeying agent reaches from reset seeds
+    0..trap_seeds-1 of the training env, the masks still let it reach the goal (verify/stochastic_search.py,
+    deterministic dynamics). Universal over those states, where mask liveness is existential."""
+    from envs.minigrid.schema import OBJECT_TYPES
+    from verify import counterexample as cx
+    from verify.stochastic_search import TrapSearch
+
+    DIRECTIONS = ("east", "south", "west", "north")  # agent_dir 0..3 (envs.minigrid.constants.DIR_TO_VEC)
+
+    t0 = time.perf_counter()
+    res = CheckResult(TRAP_SPEC, None, "pass", 0.0)
+    env = explicit_env(space.name)
+    if env is None:
+        raise ValueError(f"{TRAP_SPEC} needs a MiniGrid task space; {space.name!r} has no explicit-state env")
+    if not has_masks(subs):
+        raise ValueError(f"{TRAP_SPEC} needs the proximity formula and both masks of every subtask")
+    if config.trap_seeds < 1:
+        raise ValueError(f"{TRAP_SPEC} needs trap_seeds >= 1")
+    searcher = TrapSearch(env, spec, "mrbt", max_states=config.trap_max_states, keep=3)
+    deadline = t0 + config.timeout_s
+    states = 0
+    for seed in range(config.trap_seeds):
+        found = searcher.run(seed, deadline=deadline)
+        states += found.reachable
+        if not found.complete:
+            over_time = time.perf_counter() > deadline
+            res.verdict = "inconclusive"
+            res.reason = (f"timeout after {time.perf_counter() - t0:.1f} s (limit timeout_s)" if over_time else
+                          f"the search from reset seed {seed} passed {config.trap_max_states} states "
+                          "(limit trap_max_states)")
+            res.detail = f"search incomplete from reset seed {seed}: {res.reason}"
+            break
+        if found.num_traps:
+            trap = found.traps[0]
+            i = trap["ticked"]
+            res.verdict, res.subtask = "fail", i
+            carried = "nothing" if trap["carrying_type"] <= 1 else OBJECT_TYPES[trap["carrying_type"]]
+            names = space.actions
+            what = (f"from the reset state of seed {seed}, {found.num_traps} of the {found.reachable} states that "
+                    f"an agent reaches by taking only the actions the MRBT allows are traps: from them no "
+                    f"mask-obeying path reaches the task goal. First trap: agent at {tuple(trap['agent_pos'])} "
+                    f"facing {DIRECTIONS[trap['agent_dir']]}, carrying {carried}, "
+                    + (f"subtask {i} ({subs[i].name!r}) ticked" if i is not None else "every subtask complete")
+                    + f", allowed actions [{', '.join(trap['allowed'])}]")
+            res.detail = what
+            res.counterexample = {"seed": seed, "reachable": found.reachable, "num_traps": found.num_traps,
+                                  "traps": found.traps}
+            formulas = {"task goal g": space.goal}
+            if i is not None:
+                st = subs[i]
+                formulas.update({f"psi_{i}": st.completion.source, f"phi_{i}": st.proximity.source,
+                                 f"navigate_mask eta^{{{i},1}}": "[" + ", ".join(names[a] for a in st.navigate_mask)
+                                 + "]",
+                                 f"interact_mask eta^{{{i},2}}": "[" + ", ".join(names[a] for a in st.interact_mask)
+                                 + "]"})
+            res.debug_prompt = cx.debug_prompt(TRAP_SPEC, i, None if i is None else subs[i].name, formulas, what,
+                                               None, space, [], [])
+            break
+    if res.verdict == "pass":
+        res.detail = (f"no trap among the {states} states reachable under the masks from reset seeds "
+                      f"0..{config.trap_seeds - 1}")
+    res.solutions = states
+    res.seconds = round(time.perf_counter() - t0, 3)
+    return res
 
 
 def _names_a_colour(subs: Sequence[SubtaskFormulas], space: TaskSpace) -> bool:
@@ -234,10 +332,12 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     config = config or VerifyConfig()
     spec = _resolve_spec(spec)
     space, subs = subtask_formulas(spec)
-    checks = default_checks(subs) if checks is None else [(str(a), b) for a, b in checks]
+    checks = default_checks(subs, space, config) if checks is None else [(str(a), b) for a, b in checks]
     for name, idx in checks:
-        if name not in SPEC_NAMES:
-            raise ValueError(f"unknown specification {name!r}; known: {', '.join(SPEC_NAMES)}")
+        if name not in CHECK_NAMES:
+            raise ValueError(f"unknown specification {name!r}; known: {', '.join(CHECK_NAMES)}")
+        if name == TRAP_SPEC and idx is not None:
+            raise ValueError(f"{TRAP_SPEC} is one check of the whole tree; give it without a subtask index")
     t0 = time.monotonic()
     bmc, step, notes = build_models(space, subs, config)
     checker = Checker(bmc, subs, n_distinct=config.n_distinct, distinct=config.distinct, seed=config.seed,
@@ -245,7 +345,7 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     checker.reuse_mask_witnesses = any(name in MASK_SPECS for name, _ in checks)
     results = []
     for k, (name, idx) in enumerate(checks):
-        r = checker.run(name, idx, config.timeout_s)
+        r = trap_check(spec, space, subs, config) if name == TRAP_SPEC else checker.run(name, idx, config.timeout_s)
         results.append(r)
         if progress is not None:
             progress(k + 1, len(checks), r)

@@ -19,6 +19,7 @@ SPEC_TITLES = {
     "maximal_reward": "non-regressive maximal reward",
     "mask_liveness": "mask liveness",
     "subtask_order": "subtask order",
+    "mask_traps": "mask trap freedom",
 }
 
 SPEC_MEANING = {
@@ -41,6 +42,9 @@ SPEC_MEANING = {
     "subtask_order": "there must be N distinct initial states/tasks with a trajectory that takes only the actions the "
                      "MRBT's masks allow and completes the task by the last step H-1 (the subtasks, in their order, "
                      "can be executed one after another)",
+    "mask_traps": "from every state that an agent reaches from the checked reset states by taking only the actions "
+                  "the MRBT's masks allow, some mask-obeying path must still reach the task goal (no state where "
+                  "the masks leave the agent stuck)",
 }
 
 ACTION_NAMES = mg.ACTIONS

@@ -4,8 +4,13 @@
     python -m verify.run config=doorkey_stochastic    # the spec that experiment config trains with
     python -m verify.run spec=path/to/spec.yaml [horizon=25 n_distinct=10 timeout_s=60
                          inconclusive=accept|reject distinct=initial|trajectory induction=true
-                         symmetry=auto|off seed=0 only=completion_correctness:0,maximal_reward
+                         symmetry=auto|off seed=0 trap_seeds=4 trap_max_states=200000
+                         only=completion_correctness:0,maximal_reward,mask_traps
                          out=results/verify/<name>.json pictures=false]
+
+The checks: the paper's five, mask liveness and subtask order (Z3), and on MiniGrid mask_traps,
+the explicit-state search from reset seeds 0..trap_seeds-1 (trap_seeds=0 leaves it out);
+docs/verification.md says what each guarantees.
 
 Prints one line per check as it finishes (progress), then the table (spec, subtask, verdict,
 seconds). pictures=true draws each counterexample as a PNG strip and a GIF next to the report

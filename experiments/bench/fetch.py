@@ -2,12 +2,16 @@
 
     python -m experiments.bench.fetch engine=mjx envs=1,64,512,4096,16384 out=results/bench_fetch_mjx.json
     python -m experiments.bench.fetch engine=c envs=1,16,64,256 out=results/bench_fetch_c.json
+    taskset -c 0-3 python -m experiments.bench.fetch engine=host envs=32 threads=1,2,3,4
         [task_space=pickandplace|pickandplace2] [steps=100] [repeats=3] [trace=DIR (mjx only)]
 
 engine mjx: jit(vmap(env.step)) under lax.scan for `steps` actions, random actions, on JAX's
 default device (the GPU where there is one). engine c: MuJoCo's C engine, one MjData per env,
 one thread, the same core (envs/fetch/cengine.py), random actions. Compilation and a warm-up are
-excluded. Episodes are not reset (the step does not auto-reset; physics keeps running after
+excluded. engine host: the physics callback of training on the C engine alone
+(envs/fetch/hostenv.py `host_substeps`: 20 substeps for every env of a batch) on `threads` threads
+each, from the block at rest under a jittered grip; its result does not depend on the thread
+count. Episodes are not reset (the step does not auto-reset; physics keeps running after
 success), which does not change the cost of a step. Writes a JSON list of records.
 """
 
@@ -110,13 +114,37 @@ def bench_c(name: str, n: int, steps: int, repeats: int) -> dict:
             "cpu": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
 
 
-KEYS = ("engine", "task_space", "envs", "steps", "repeats", "out", "trace")
+def bench_host(name: str, n: int, steps: int, repeats: int, threads: int) -> dict:
+    from envs.fetch import core as C
+    from envs.fetch import model as M
+    from envs.fetch.hostenv import host_substeps
+
+    rng = np.random.default_rng(0)
+    rest = np.array([1.30, 0.80, C.BLOCK_REST_Z, 1, 0, 0, 0, 0, 0, 0, 0.05, 0.05], np.float32)
+    qpos = np.tile(rest, (n, 1))
+    qvel, warm = np.zeros((n, M.NV), np.float32), np.zeros((n, M.NV), np.float32)
+    mocap = (np.tile(M.GRIP_HOME, (n, M.NMOCAP, 1)) + rng.normal(0, 0.03, (n, M.NMOCAP, 3))).astype(np.float32)
+    ctrl = np.full((n, M.NU), C.FINGER_CLOSED_CTRL, np.float32)
+    host_substeps(qpos, qvel, warm, mocap, ctrl, threads=threads)  # warm-up (the thread pool)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            host_substeps(qpos, qvel, warm, mocap, ctrl, threads=threads)
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    return {"engine": "host", "task_space": name, "num_envs": n, "steps": steps, "seconds": best,
+            "env_steps_per_s": n * steps / best, "threads": threads, "cores": len(os.sched_getaffinity(0)),
+            "cpu": platform.processor() or platform.machine(), "cpu_count": os.cpu_count()}
+
+
+KEYS = ("engine", "task_space", "envs", "steps", "repeats", "out", "trace", "threads")
 
 
 def main(argv=None):
     a = key_values(os.sys.argv[1:] if argv is None else argv, KEYS, required=("engine",))
     args = SimpleNamespace(
-        engine=parse_choice("engine", a["engine"], ("mjx", "c")),
+        engine=parse_choice("engine", a["engine"], ("mjx", "c", "host")),
         task_space=parse_choice("task_space", a.get("task_space", "pickandplace2"), ("pickandplace", "pickandplace2")),
         steps=parse_int("steps", a.get("steps", "100"), minimum=1),
         repeats=parse_int("repeats", a.get("repeats", "3"), minimum=1),
@@ -126,10 +154,17 @@ def main(argv=None):
         raise UsageError("envs needs positive integers")
     if args.trace and args.engine != "mjx":
         raise UsageError("trace is for engine=mjx")
+    if "threads" in a and args.engine != "host":
+        raise UsageError("threads is for engine=host")
+    thread_counts = parse_int_list("threads", a.get("threads", "1"), minimum=1)
+    if not thread_counts:
+        raise UsageError("threads needs positive integers")
     records = []
-    for n in sizes:
+    for n, threads in [(n, t) for n in sizes for t in (thread_counts if args.engine == "host" else [1])]:
         if args.engine == "mjx":
             rec = bench_mjx(args.task_space, n, args.steps, args.repeats, args.trace)
+        elif args.engine == "host":
+            rec = bench_host(args.task_space, n, args.steps, args.repeats, threads)
         else:
             rec = bench_c(args.task_space, n, args.steps, args.repeats)
         rec.update(jax_version=jax.__version__, python=platform.python_version())

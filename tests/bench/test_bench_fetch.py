@@ -11,12 +11,20 @@ from mrbt_jax.cli import run
 @pytest.mark.parametrize("argv, message", [
     (["engine=c", "trace=/tmp/x"], "trace is for engine=mjx"),
     (["engine=mjx", "envs=0"], "envs must be a comma list of ints >= 1, got '0'"),
-    (["engine=warp"], "engine='warp'; valid: mjx, c"),
+    (["engine=warp"], "engine='warp'; valid: mjx, c, host"),
+    (["engine=c", "threads=2"], "threads is for engine=host"),
+    (["engine=host", "threads=0"], "threads must be a comma list of ints >= 1, got '0'"),
     (["--engine", "c"], "argument '--engine' is not key=value; valid keys: engine"),
 ])
 def test_bad_arguments_are_errors(argv, message, capsys):
     assert run(bench_fetch.main, argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_host_engine_times_the_physics_callback_per_thread_count():
+    records = bench_fetch.main(["engine=host", "envs=3", "threads=1,2", "steps=2", "repeats=1"])
+    assert [(r["num_envs"], r["threads"]) for r in records] == [(3, 1), (3, 2)]
+    assert all(r["env_steps_per_s"] > 0 and r["engine"] == "host" for r in records)
 
 
 @pytest.mark.slow  # one MJX rollout compiled twice on the CPU: about 50 s

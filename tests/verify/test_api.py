@@ -15,9 +15,12 @@ from verify import run as cli
 def test_shipped_doorkey_spec_passes_with_report_roundtrip():
     rep = verify_spec(load_spec("experiments/specs/doorkey.yaml"), VerifyConfig())
     assert rep.passed, rep.table()
-    assert [r.verdict for r in rep.results] == ["pass"] * 17  # the paper's five (13 checks) and the 4 mask checks
+    # the paper's five (13 checks), the 4 mask checks and the trap search
+    assert [r.verdict for r in rep.results] == ["pass"] * 18
     assert {(r.spec, r.subtask) for r in rep.results} >= {("maximal_reward", None), ("proximity_correctness", 2),
-                                                          ("mask_liveness", 2), ("subtask_order", None)}
+                                                          ("mask_liveness", 2), ("subtask_order", None),
+                                                          ("mask_traps", None)}
+    assert rep.results[-1].solutions > 1000  # states searched from the four reset seeds
     assert rep.verified and rep.status == "verified"
     assert all(r.seconds < 60 for r in rep.results)
     back = Report.from_json(rep.to_json())
@@ -87,6 +90,21 @@ def test_bad_config_and_checks_are_refused():
         verify_spec(spec, checks=[("completeness", 0)])
     with pytest.raises(ValueError, match="subtask index"):
         verify_spec(spec, checks=[("completion_correctness", 7)])
+    with pytest.raises(ValueError, match="without a subtask index"):
+        verify_spec(spec, checks=[("mask_traps", 0)])
+    with pytest.raises(ValueError, match="trap_seeds"):
+        VerifyConfig(trap_seeds=-1)
+    with pytest.raises(ValueError, match="MiniGrid"):
+        verify_spec("experiments/specs/pickandplace.yaml", checks=[("mask_traps", None)])
+    fetch = verify_spec("experiments/specs/pickandplace.yaml", checks=[])
+    assert fetch.results == []  # (no check asked for) and the default list of a Fetch spec has no trap search
+    from verify.api import default_checks, subtask_formulas
+
+    space, subs = subtask_formulas(load_spec("experiments/specs/pickandplace.yaml"))
+    assert ("mask_traps", None) not in default_checks(subs, space)
+    space, subs = subtask_formulas(spec)
+    assert ("mask_traps", None) in default_checks(subs, space)
+    assert ("mask_traps", None) not in default_checks(subs, space, VerifyConfig(trap_seeds=0))
 
 
 def test_distinct_trajectories_mode():

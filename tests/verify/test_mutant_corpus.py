@@ -102,10 +102,10 @@ VERDICTS = [
      {("mask_liveness", 1): F, ("subtask_order", None): F}),
     ("dk nav2 without forward", mutate("doorkey", {(2, "navigate_mask"): ["left", "right"]}),
      {("mask_liveness", 2): F}),
-    # KNOWN GAP (a false pass, kept so that a stronger check shows up here): mask liveness is existential
-    # over reset states, and from the reset states where the key already lies next to the agent the
-    # go-to mask [left, right] is never needed; from every other reset state the agent is stuck
-    ("known gap: dk nav0 without forward", mutate("doorkey", {(0, "navigate_mask"): ["left", "right"]}),
+    # the existential mask checks pass it: from the reset states where the key already lies next to the
+    # agent the go-to mask [left, right] is never needed; from every other reset state the agent is
+    # stuck, which the trap search (mask_traps) catches (test_the_trap_search_closes_the_doorkey_gap)
+    ("gap of mask liveness: dk nav0 without forward", mutate("doorkey", {(0, "navigate_mask"): ["left", "right"]}),
      {("mask_liveness", 0): P}),
     ("dk interact2 without forward", mutate("doorkey", {(2, "interact_mask"): ["left", "right"]}),
      {("mask_liveness", 2): F}),  # next to the goal, the last step onto it is masked
@@ -193,3 +193,16 @@ def test_the_known_gap_is_a_real_gap():
     tree = TreeOracle(subs)
     done = masked_count(tree, lambda s, t: tree.ticked(0, s) and tree.psis(t)[0])
     assert 0 < done < len(list(ORACLE.inits()))
+
+
+def test_the_trap_search_closes_the_doorkey_gap():
+    """The mutant that mask liveness passes fails mask_traps at training size, naming the subtask
+    whose mask traps the agent, so the LLM loop asks for that subtask's masks again."""
+    spec = mutate("doorkey", {(0, "navigate_mask"): ["left", "right"]})
+    rep = verify_spec(load_spec(spec), VerifyConfig(), checks=[("mask_traps", None)])
+    (r,) = rep.results
+    assert r.verdict == F and r.subtask == 0 and rep.status == "failed"
+    assert "navigate_mask eta^{0,1}: [left, right]" in r.debug_prompt and "traps" in r.detail
+    assert r.counterexample["traps"][0]["allowed"] == ["left", "right"]
+    ok = verify_spec(load_spec(shipped("doorkey")), VerifyConfig(), checks=[("mask_traps", None)])
+    assert ok.results[0].verdict == P

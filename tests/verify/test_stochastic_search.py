@@ -11,7 +11,7 @@ from envs.minigrid.constants import DOOR, KEY, OPEN
 from envs.minigrid.doorkey import DoorKey
 from mrbt_jax.spec import load_spec
 from mrbt_jax.spec_files import SPEC_DIR
-from verify.stochastic_search import search
+from verify.stochastic_search import TrapSearch, check_searchable, search
 
 
 def _spec(env, name):
@@ -42,7 +42,38 @@ def test_drop_safe_masks_have_no_trap(env):
     assert res.complete and res.num_traps == 0 and res.can_succeed == res.reachable
 
 
-def test_search_refuses_deterministic_envs():
+def test_deterministic_search_is_the_universal_mask_check():
+    """Without drops the search asks of every state reachable under the masks whether the goal is
+    still reachable. The go-to mask [left, right] for "acquire key" passes the existential mask
+    checks (the reset states with the key next to the agent need no forward) but traps the agent
+    from the others, at its reset state (tests/verify/test_mutant_corpus.py)."""
     det = DoorKey(size=5)
-    with pytest.raises(ValueError, match="deterministic"):
-        search(det, _spec(det, "doorkey"), seed=0)
+    shipped = TrapSearch(det, _spec(det, "doorkey"))
+    gap_spec = _spec(det, "doorkey")
+    gap_spec = dataclasses.replace(gap_spec, subtasks=(dataclasses.replace(gap_spec.subtasks[0],
+                                                                           navigate_mask=("left", "right")),
+                                                       *gap_spec.subtasks[1:]))
+    gap = TrapSearch(det, gap_spec, keep=100)
+    trapped_resets = 0
+    for seed in range(12):
+        ok = shipped.run(seed)
+        assert ok.complete and ok.num_traps == 0 and ok.reachable > 10
+        bad = gap.run(seed)
+        assert bad.complete
+        if bad.num_traps:
+            trapped_resets += bad.can_succeed == 0  # stuck from the start: every reachable state is a trap
+            assert all(t["ticked"] == 0 and t["allowed"] == ["left", "right"] for t in bad.traps)
+        assert bad.reachable <= ok.reachable  # fewer allowed actions reach no new state
+    assert trapped_resets > 0
+
+
+def test_search_refuses_a_deterministic_env_with_drops_and_non_minigrid_envs():
+    import types
+
+    det = DoorKey(size=5)
+    odd = types.SimpleNamespace(step_with_draw=det.step_with_draw, stochastic=False,
+                                default_params=det.default_params.replace(drop_prob=0.05))
+    with pytest.raises(ValueError, match="deterministic but has drop probability"):
+        check_searchable(odd)
+    with pytest.raises(ValueError, match="step_with_draw"):
+        check_searchable(types.SimpleNamespace(stochastic=False))
