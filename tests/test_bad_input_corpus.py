@@ -23,6 +23,7 @@ import envs  # noqa: F401  (registers the task spaces)
 from experiments import evaluate as evaluate_cli
 from experiments import report as report_cli
 from experiments import run as run_cli
+from experiments import transfer as transfer_cli
 from experiments.config import ConfigError, resolve_config
 from llm import generate as generate_cli
 from llm.client import ChatRequest, LLMRequestError, LLMUnavailableError, OpenAIChatClient, ServerSettings
@@ -36,6 +37,7 @@ from mrbt_jax.spec import SpecError, load_spec
 from mrbt_jax.spec_files import REPO_ROOT
 from tests.llm.chat_server import ScriptedChatServer
 from verify import run as verify_cli
+from verify import stochastic_search as search_cli
 
 #: a message longer than this is not one readable line
 MAX_MESSAGE = 500
@@ -262,6 +264,22 @@ R = ["config=doorkey", "out={tmp}/runs", "progress=false"]
 #: a live LLM configuration whose server is never reached (the errors come first)
 LLM_LIVE = ["task_space=doorkey", "llm.base_url=http://127.0.0.1:9/v1", "llm.model=m", "out={tmp}/llm"]
 CLI = [
+    # verify.stochastic_search (the trap search)
+    ("search dynamics unknown", "search", ["env=doorkey", "dynamics=bogus"], 2,
+     r"dynamics='bogus'; valid: stochastic, deterministic"),
+    ("search env unknown", "search", ["env=nope"], 2, r"env=nope: unknown environment 'nope'; known: doorkey"),
+    ("search env without explicit states", "search", ["env=pickandplace", "dynamics=deterministic"], 2,
+     r"env=pickandplace: .* has no step_with_draw: the search needs a MiniGrid env"),
+    ("search seeds text", "search", ["env=doorkey", "seeds=x"], 2, r"seeds must be a comma list of ints, got 'x'"),
+    ("search max_states=0", "search", ["env=doorkey", "max_states=0"], 2, r"max_states must be a positive int"),
+    ("search spec missing", "search", ["env=doorkey", "spec={tmp}/none.yaml"], 2, r"file not found: .*none.yaml"),
+    # experiments.transfer
+    ("transfer not a run folder", "transfer", ["run={tmp}/none"], 2, r"not a run folder of experiments.run"),
+    ("transfer episodes=0", "transfer", ["run={tmp}", "episodes=0"], 2, r"episodes must be a positive int, got 0"),
+    ("transfer workers=0", "transfer", ["run={tmp}", "workers=0"], 2, r"workers must be a positive int, got 0"),
+    ("transfer masks unknown", "transfer", ["run={tmp}", "masks=all"], 2, r"masks must be paper \| mrbt \| none"),
+    ("transfer settings unknown", "transfer", ["run={tmp}", "settings=windy"], 2,
+     r"settings='windy': a comma list of deterministic, stochastic"),
     # verify.run
     ("verify only=bogus", "verify", V + ["only=bogus"], 2, r"unknown specification 'bogus'; known: completion_correctness"),
     ("verify only=,", "verify", V + ["only=,"], 2, r"only=',' names no check"),
@@ -282,6 +300,11 @@ CLI = [
     ("verify symmetry=on", "verify", V + ["symmetry=on"], 2, r"symmetry must be 'auto' or 'off'"),
     ("verify induction=maybe", "verify", V + ["induction=maybe"], 2, r"induction must be true or false, got 'maybe'"),
     ("verify seed=1.5", "verify", V + ["seed=1.5"], 2, r"seed must be an int, got '1.5'"),
+    ("verify trap_seeds text", "verify", V + ["trap_seeds=abc"], 2, r"trap_seeds must be an int, got 'abc'"),
+    ("verify trap_seeds=-1", "verify", V + ["trap_seeds=-1"], 2, r"trap_seeds must be >= 0"),
+    ("verify trap_seeds=true", "verify", V + ["trap_seeds=true"], 2, r"trap_seeds must be an int, got 'true'"),
+    ("verify trap_max_states=0", "verify", V + ["trap_max_states=0"], 2, r"trap_max_states must be >= 1"),
+    ("verify only=mask_traps:0", "verify", V + ["only=mask_traps:0"], 2, r"mask_traps is one check of the whole tree"),
     ("verify unknown key", "verify", V + ["horizn=5"], 2, r"unknown key 'horizn'; valid keys: config, spec, out"),
     ("verify not key=value", "verify", ["doorkey"], 2, r"argument 'doorkey' is not key=value"),
     ("verify spec and config", "verify", V + ["config=doorkey"], 2, r"give exactly one of config="),
@@ -508,6 +531,8 @@ TOOLS = {
     "report": report_cli.main,
     "llm": lambda argv: cli.run(generate_cli.main, argv),
     "evaluate": lambda argv: cli.run(evaluate_cli.main, argv),
+    "search": lambda argv: cli.run(search_cli.main, argv),
+    "transfer": transfer_cli.main,
 }
 
 
