@@ -29,7 +29,8 @@ from mrbt_jax.spec import FORMAT, MAX_SUBTASKS
 
 NOT_VERIFIED_ACCEPTED = "not verified (inconclusive accepted)"
 FIELD_OF_SPEC = {**{s: "completion" for s in COMPLETION_SPECS}, **{s: "proximity" for s in PROXIMITY_SPECS},
-                 "mask_liveness": "masks", "mask_traps": "masks"}
+                 "mask_liveness": "masks", "mask_traps": "masks",
+                 "mask_progress": "masks"}
 
 
 @dataclasses.dataclass(frozen=True)

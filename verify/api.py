@@ -22,6 +22,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 from mrbt_jax.logic import ir, parse_formula
 from mrbt_jax.schema import TaskSpace, get_task_space
 from verify import fetch_model as fm
+from verify import fetch_progress
 from verify import minigrid_model as mm
 from verify.properties import MASK_SPECS, SPEC_NAMES, Checker, CheckResult, SubtaskFormulas
 
@@ -182,7 +183,9 @@ def has_masks(subs: Sequence[SubtaskFormulas]) -> bool:
 
 #: the universal mask check: explicit-state search of the MiniGrid env under the compiled tree
 TRAP_SPEC = "mask_traps"
-CHECK_NAMES = (*SPEC_NAMES, TRAP_SPEC)
+#: the universal check of the navigation masks on Fetch (verify/fetch_progress.py), per subtask
+PROGRESS_SPEC = fetch_progress.SPEC
+CHECK_NAMES = (*SPEC_NAMES, TRAP_SPEC, PROGRESS_SPEC)
 
 
 def explicit_env(task_space: str):
@@ -203,8 +206,8 @@ def explicit_env(task_space: str):
 def default_checks(subs: Sequence[SubtaskFormulas], space: TaskSpace | None = None,
                    config: VerifyConfig | None = None) -> list[tuple[str, int | None]]:
     """The paper's five for what the spec has, then the mask checks when every subtask has its masks
-    (mask liveness per subtask, subtask order, and for MiniGrid task spaces with config.trap_seeds
-    > 0 the trap search)."""
+    (mask liveness per subtask, subtask order; for MiniGrid task spaces with config.trap_seeds > 0
+    the trap search, for Fetch the navigation masks' progress per subtask)."""
     out: list[tuple[str, int | None]] = []
     for i, st in enumerate(subs):
         out += [("completion_correctness", i), ("completion_nontriviality", i)]
@@ -216,6 +219,8 @@ def default_checks(subs: Sequence[SubtaskFormulas], space: TaskSpace | None = No
         traps = (config or VerifyConfig()).trap_seeds > 0
         if traps and space is not None and (space.name in mm.MODELS or mm.doorkey_size(space.name) is not None):
             out.append((TRAP_SPEC, None))
+        if space is not None and fetch_progress.applicable(space, subs):
+            out += [(PROGRESS_SPEC, i) for i in range(len(subs))]
     return out
 
 
@@ -338,6 +343,13 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
             raise ValueError(f"unknown specification {name!r}; known: {', '.join(CHECK_NAMES)}")
         if name == TRAP_SPEC and idx is not None:
             raise ValueError(f"{TRAP_SPEC} is one check of the whole tree; give it without a subtask index")
+        if name == PROGRESS_SPEC:
+            if idx is None or not 0 <= idx < len(subs):
+                raise ValueError(f"{PROGRESS_SPEC} is checked per subtask: give a subtask index in "
+                                 f"0..{len(subs) - 1}, got {idx}")
+            if not fetch_progress.applicable(space, subs):
+                raise ValueError(f"{PROGRESS_SPEC} needs a Fetch task space, and proximity formulas and "
+                                 "navigation masks of every subtask made of float comparisons, and, or")
     t0 = time.monotonic()
     bmc, step, notes = build_models(space, subs, config)
     checker = Checker(bmc, subs, n_distinct=config.n_distinct, distinct=config.distinct, seed=config.seed,
@@ -345,7 +357,12 @@ def verify_spec(spec, config: VerifyConfig | None = None, checks: Iterable[tuple
     checker.reuse_mask_witnesses = any(name in MASK_SPECS for name, _ in checks)
     results = []
     for k, (name, idx) in enumerate(checks):
-        r = trap_check(spec, space, subs, config) if name == TRAP_SPEC else checker.run(name, idx, config.timeout_s)
+        if name == TRAP_SPEC:
+            r = trap_check(spec, space, subs, config)
+        elif name == PROGRESS_SPEC:
+            r = fetch_progress.check_subtask(space, subs, idx, config.timeout_s)
+        else:
+            r = checker.run(name, idx, config.timeout_s)
         results.append(r)
         if progress is not None:
             progress(k + 1, len(checks), r)

@@ -20,6 +20,7 @@ SPEC_TITLES = {
     "mask_liveness": "mask liveness",
     "subtask_order": "subtask order",
     "mask_traps": "mask trap freedom",
+    "mask_progress": "navigation mask progress",
 }
 
 SPEC_MEANING = {
@@ -45,6 +46,9 @@ SPEC_MEANING = {
     "mask_traps": "from every state that an agent reaches from the checked reset states by taking only the actions "
                   "the MRBT's masks allow, some mask-obeying path must still reach the task goal (no state where "
                   "the masks leave the agent stuck)",
+    "mask_progress": "from every state in which the subtask is the one the MRBT ticks and its proximity formula phi "
+                     "is false, some action of the navigation mask must bring phi closer (make it true, or reduce "
+                     "how far its comparisons are from holding)",
 }
 
 ACTION_NAMES = mg.ACTIONS

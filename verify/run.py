@@ -8,9 +8,10 @@
                          only=completion_correctness:0,maximal_reward,mask_traps
                          out=results/verify/<name>.json pictures=false]
 
-The checks: the paper's five, mask liveness and subtask order (Z3), and on MiniGrid mask_traps,
-the explicit-state search from reset seeds 0..trap_seeds-1 (trap_seeds=0 leaves it out);
-docs/verification.md says what each guarantees.
+The checks: the paper's five, mask liveness and subtask order (Z3); on MiniGrid mask_traps, the
+explicit-state search from reset seeds 0..trap_seeds-1 (trap_seeds=0 leaves it out); on Fetch
+mask_progress per subtask (Z3, universal over the one-step model); docs/verification.md says what
+each guarantees.
 
 Prints one line per check as it finishes (progress), then the table (spec, subtask, verdict,
 seconds). pictures=true draws each counterexample as a PNG strip and a GIF next to the report

@@ -102,6 +102,12 @@ def test_bad_config_and_checks_are_refused():
 
     space, subs = subtask_formulas(load_spec("experiments/specs/pickandplace.yaml"))
     assert ("mask_traps", None) not in default_checks(subs, space)
+    assert [c for c in default_checks(subs, space) if c[0] == "mask_progress"] == [("mask_progress", 0),
+                                                                                   ("mask_progress", 1)]
+    with pytest.raises(ValueError, match="checked per subtask"):
+        verify_spec("experiments/specs/pickandplace.yaml", checks=[("mask_progress", None)])
+    with pytest.raises(ValueError, match="needs a Fetch task space"):
+        verify_spec(spec, checks=[("mask_progress", 0)])
     space, subs = subtask_formulas(spec)
     assert ("mask_traps", None) in default_checks(subs, space)
     assert ("mask_traps", None) not in default_checks(subs, space, VerifyConfig(trap_seeds=0))

@@ -240,3 +240,24 @@ def test_shipped_specs_hold_on_demonstrations(name):
         goal = [bool(evaluate(subs[1].completion, p, tr["task"])) for p in tr["predicates"]]
         t = goal.index(True)
         assert labels[t - 1]
+
+
+def test_mask_progress_passes_the_shipped_specs_and_is_not_run_outside_its_fragment():
+    """The universal navigation-mask check: the shipped Fetch specs pass it in well under a second per
+    subtask; a proximity formula it has no distance for (a bool predicate) leaves it out of the
+    default checks rather than guessing."""
+    import copy
+
+    from verify import fetch_progress
+    from verify.api import default_checks, subtask_formulas
+
+    for name in ("pickandplace", "pickandplace2"):
+        space, subs = subtask_formulas(load_spec(f"experiments/specs/{name}.yaml"))
+        for i in range(len(subs)):
+            r = fetch_progress.check_subtask(space, subs, i, 60.0)
+            assert r.verdict == "pass" and r.seconds < 10, (name, i, r.detail)
+    d = copy.deepcopy(yaml.safe_load(open("experiments/specs/pickandplace.yaml")))
+    d["subtasks"][0]["proximity"] = "block_held or " + d["subtasks"][0]["proximity"]
+    space, subs = subtask_formulas(load_spec(d))
+    assert not fetch_progress.applicable(space, subs)
+    assert not [c for c in default_checks(subs, space) if c[0] == "mask_progress"]

@@ -139,10 +139,19 @@ VERDICTS = [
     ("ds phi0 constant false", mutate("dronesupplier", {(0, "proximity"): "False"}),
      {("proximity_correctness", 0): F}),
     # -- PickAndPlace ----------------------------------------------------------------------------
-    # KNOWN GAP (a false pass, as the DoorKey one): ten reset states exist from which carrying the
-    # block straight up still completes "move to target" under its masks
-    ("known gap: pp nav1 only up", mutate("pickandplace", {(1, "navigate_mask"): ["+z"]}),
-     {("mask_liveness", 1): P, ("subtask_order", None): P}),
+    # the existential checks pass it (ten reset states exist from which carrying the block straight up
+    # still completes "move to target"); the universal progress check does not: a held block away
+    # from the target in x or y cannot get closer by +z
+    ("pp nav1 only up", mutate("pickandplace", {(1, "navigate_mask"): ["+z"]}),
+     {("mask_liveness", 1): P, ("subtask_order", None): P, ("mask_progress", 1): F}),
+    ("pp2 nav1 only up", mutate("pickandplace2", {(1, "navigate_mask"): ["+z"]}), {("mask_progress", 1): F}),
+    ("pp nav0 without x", mutate("pickandplace", {(0, "navigate_mask"): ["+y", "-y", "+z", "-z"]}),
+     {("mask_progress", 0): F}),  # a block 0.06 m away along x stays 0.06 m away
+    ("pp2 nav0 without -y", mutate("pickandplace2", {(0, "navigate_mask"): ["+x", "-x", "+y", "+z", "-z"]}),
+     {("mask_progress", 0): F}),
+    # harmless: the approach mask with open added (the original's approach mask has the six moves only)
+    ("pp nav0 with open", mutate("pickandplace", {(0, "navigate_mask"): ["+x", "-x", "+y", "-y", "+z", "-z", "open"]}),
+     {("mask_progress", 0): P}),
     # no move at the block: the grip cannot come down to it; on the 2-core CPU Z3 did not decide it
     # within 60 s, and an inconclusive verdict rejects the spec by default as a failure does
     ("pp interact0 only open/close", mutate("pickandplace", {(0, "interact_mask"): ["open", "close"]}),
