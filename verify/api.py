@@ -286,7 +286,6 @@ def trap_check(spec, space: TaskSpace, subs: Sequence[SubtaskFormulas], config: 
     if res.verdict == "pass":
         res.detail = (f"no trap among the {states} states reachable under the masks from reset seeds "
                       f"0..{config.trap_seeds - 1}")
-    res.solutions = states
     res.seconds = round(time.perf_counter() - t0, 3)
     return res
 

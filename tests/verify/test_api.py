@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -20,7 +21,9 @@ def test_shipped_doorkey_spec_passes_with_report_roundtrip():
     assert {(r.spec, r.subtask) for r in rep.results} >= {("maximal_reward", None), ("proximity_correctness", 2),
                                                           ("mask_liveness", 2), ("subtask_order", None),
                                                           ("mask_traps", None)}
-    assert rep.results[-1].solutions > 1000  # states searched from the four reset seeds
+    searched = re.search(r"no trap among the (\d+) states reachable under the masks from reset seeds 0..3",
+                         rep.results[-1].detail)
+    assert searched and int(searched.group(1)) > 1000, rep.results[-1].detail
     assert rep.verified and rep.status == "verified"
     assert all(r.seconds < 60 for r in rep.results)
     back = Report.from_json(rep.to_json())
