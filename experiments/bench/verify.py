@@ -1,4 +1,4 @@
-"""Verification time against horizon and grid size (issue 32, target 4).
+"""Verification time against horizon and grid size.
 
     python -m experiments.bench.verify [tasks=doorkey,lockedroom,dronesupplier,pickandplace,pickandplace2]
         [horizons=10,15,20,25,30] [sizes=5,6,7,8,9,10,11,12,13,14,15,16] [size_horizon=25]
@@ -13,7 +13,9 @@ process: Z3's search order depends on the terms a process built before (docs/ver
 points measured in one process would not be independent, and a point that hangs or crashes is
 recorded as such instead of ending the sweep. Recorded per point: the report's total (model
 building included), the worst single check, every check's verdict and seconds, and the process's
-wall time (imports included). `repeats` > 1 runs the whole sweep again in alternating order
+wall time (imports included). The trap search (`mask_traps`, MiniGrid) is left out
+(`trap_seeds=0`): it searches the training env, whose size and horizon the sweep does not change,
+and it costs one compile of several seconds per point. `repeats` > 1 runs the whole sweep again in alternating order
 (ascending, then descending) so that a change in the machine's load does not bias one end.
 Writes bench_verify.json, bench_verify.md and (with matplotlib) bench_verify.png into `out`.
 """
@@ -52,7 +54,7 @@ def measure_point(task: str, task_space: str, horizon: int, n_distinct: int, tim
 
     spec = load_spec(shipped_spec_path(task)).to_dict()
     spec["task_space"] = task_space  # the DoorKey formulas type-check on every doorkey-<n>x<n>
-    report = verify_spec(spec, VerifyConfig(horizon=horizon, n_distinct=n_distinct, timeout_s=timeout_s))
+    report = verify_spec(spec, VerifyConfig(horizon=horizon, n_distinct=n_distinct, timeout_s=timeout_s, trap_seeds=0))
     checks = [{"spec": r.spec, "subtask": r.subtask, "verdict": r.verdict, "seconds": r.seconds}
               for r in report.results]
     worst = max(checks, key=lambda c: c["seconds"])
