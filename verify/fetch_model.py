@@ -381,11 +381,44 @@ class FetchModel:
                 + self._transitions(self.nominal_step))
 
     def existential_hints(self) -> list[list]:
-        """Search hints for existential checks (verify/properties.py tries them first as assumptions):
-        witnesses in which the gripper stays put (every action "open"), then witnesses in which it
-        never closes. They restrict the search, never extend it."""
-        return [[a == z3.BitVecVal(OPEN, 3) for a in self.actions],
-                [a != z3.BitVecVal(CLOSE, 3) for a in self.actions]]
+        """Search hints for existential checks, in the order verify/properties.py tries them as
+        assumptions: witnesses in which the gripper stays put (every action "open"; most
+        non-triviality witnesses), the scripted pick-and-place plans (`existential_plans`), then
+        witnesses in which it never closes (a push). They restrict the search, never extend it."""
+        return ([[a == z3.BitVecVal(OPEN, 3) for a in self.actions]] + self.existential_plans()
+                + [[a != z3.BitVecVal(CLOSE, 3) for a in self.actions]])
+
+    def existential_plans(self) -> list[list]:
+        """Scripted pick-and-place witnesses, tried before any search (verify/properties.py): each
+        fixes the reset (block, targets, mission) and every action, so the nominal model leaves
+        nothing to solve and Z3 answers at once whether it is a solution (the first mask-obeying
+        goal-reaching witness otherwise takes a 25-step plan search, 7-10 s). From a block a whole
+        number of grip steps in +x of the home position: move over it, descend, close twice (the
+        nominal gap reaches the held width on the second), optionally lift, carry it in +y onto
+        the mission target; the other target lies as far in -y. One plan per mission and lift;
+        a plan the horizon cannot hold is left out. They are among `existential_hints`, and tried
+        first together with a query's preference. Like the hints they only restrict the search."""
+        step = R(NOMINAL["STEP"])
+        # 5 steps clear the inscribed grip exclusion (0.083 >= 0.071 m); 6 end 0.010 m above the block
+        reach, down = 5, 6
+        act = {name: z3.BitVecVal(ACTIONS.index(name), 3) for name in ("+x", "-z", "+z", "+y", "close")}
+        s0 = self.states[0]
+        bx, by = R(HOME[0]) + reach * step, R(HOME[1])
+        plans = []
+        for lift in (0, 3):
+            script = ["+x"] * reach + ["-z"] * down + ["close"] * 2 + ["+z"] * lift
+            if len(script) + 3 > len(self.actions):  # the carry needs 3 moves to bring the block within 0.05 m
+                continue
+            script += ["+y"] * (len(self.actions) - len(script))  # the episode freezes at the goal
+            for mission in range(self.num_targets):
+                c = [s0.b[0] == bx, s0.b[1] == by]
+                c += [a == act[name] for a, name in zip(self.actions, script)]
+                for k, tg in enumerate(self.targets):
+                    dy = reach * step if k == mission else -reach * step
+                    c += [tg[0] == bx, tg[1] == by + dy, tg[2] == R(REST_Z) + lift * step]
+                c += [v == z3.BitVecVal(mission, TASK_W) for v in self.task_vars.values()]
+                plans.append(c)
+        return plans
 
     # -- decoding ------------------------------------------------------------------------------
     def facts(self) -> dict:

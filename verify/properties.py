@@ -206,7 +206,9 @@ class Checker:
         solutions, the search continues on the full model (same blocking clauses), so "fail" is a
         verdict about the full model. Such models may
         also give `existential_hints`: constraint lists tried first as assumptions (simple witnesses,
-        e.g. "never close"), each dropped once unsatisfiable, and after each solution its action
+        e.g. "never close"; `existential_plans`, scripted witnesses that fix every decision, are
+        among them and tried together with `prefer` before it), each
+        dropped once unsatisfiable, and after each solution its action
         sequence is tried first from another initial state (linear arithmetic only, near instant); a
         solution under a hint is a solution of the query.
         MiniGrid models have neither and use the shared unrolling inside push/pop; they give
@@ -220,37 +222,48 @@ class Checker:
         n = self.N if n is None else n
         deadline = time.monotonic() + timeout_s
         found, first = 0, None
-        hints = []  # assumption literals of the model's search hints, tried first, dropped once unsat
+        # the model's search hints, each a tuple of assumption literals tried together before the
+        # unrestricted query, and dropped once unsatisfiable
+        hints: list[tuple] = []
         blocks = []  # blocking clauses of the solutions found
         if self._ex_base is not None:
             solver, pushed = z3.Solver(), False
             solver.add(self._ex_base)
+            plans = []  # with a preference, these are tried with it first (below)
+            if prefer:
+                for k, h in enumerate(getattr(self.m, "existential_plans", list)()):
+                    lit = z3.Bool(f"plan_{k}")
+                    solver.add(z3.Implies(lit, z3.And(h)))
+                    plans.append(lit)
             for k, h in enumerate(getattr(self.m, "existential_hints", list)()):
                 lit = z3.Bool(f"hint_{k}")
                 solver.add(z3.Implies(lit, z3.And(h)))
-                hints.append(lit)
+                hints.append((lit,))
         else:
-            solver, pushed = self.solver, True
+            solver, pushed, plans = self.solver, True, []
             solver.push()
         blocks.extend(blocked)  # solutions found elsewhere, already counted by the caller
         try:
             solver.add(prop, *blocks)
             if prefer:
-                lit = z3.Bool("prefer")
-                solver.add(z3.Implies(lit, z3.And(list(prefer))))
-                hints.insert(0, lit)
+                pref = z3.Bool("prefer")
+                solver.add(z3.Implies(pref, z3.And(list(prefer))))
+                # a scripted plan fixes every decision, so each try is a propagation, not a search:
+                # first the plans that also meet the preference, then the preference searched for
+                hints = [(p, pref) for p in plans] + [(pref,)] + hints
             while found < n:
                 r = None
-                for lit in list(hints):
-                    # a neighbour hint gets a fifth of what is left and the preference half: a hard
+                for lits in list(hints):
+                    # a neighbour hint or plan gets a fifth of what is left and the preference half: a hard
                     # query under either must not eat the budget of the query that decides the verdict
-                    share = 0.2 if str(lit).startswith("near_") else 0.5 if str(lit) == "prefer" else 1.0
+                    name = str(lits[0])
+                    share = 0.2 if name.startswith(("near_", "plan_")) else 0.5 if name == "prefer" else 1.0
                     cap = time.monotonic() + share * max(0.0, deadline - time.monotonic())
-                    r = self._check(cap, solver, lit)
+                    r = self._check(cap, solver, *lits)
                     if r == z3.sat:
                         break
-                    if r == z3.unsat or str(lit) == "prefer":
-                        hints.remove(lit)
+                    if r == z3.unsat or name == "prefer":
+                        hints.remove(lits)
                 if r != z3.sat:
                     r = self._check(deadline, solver)
                 if r == z3.unsat and not pushed:
@@ -272,13 +285,13 @@ class Checker:
                     for j, h in enumerate(getattr(self.m, "neighbour_hints", lambda _m: [])(mdl)):
                         lit = z3.Bool(f"near_{found}_{j}")
                         solver.add(z3.Implies(lit, z3.And(h)))
-                        near.append(lit)
-                    hints = near + [h for h in hints if not str(h).startswith("near_")]
+                        near.append((lit,))
+                    hints = near + [h for h in hints if not str(h[0]).startswith("near_")]
                     if not pushed:  # next, try this plan from another initial state
                         lit = z3.Bool(f"replan_{found}")
                         solver.add(z3.Implies(lit, z3.And([a == mdl.eval(a, model_completion=True)
                                                            for a in self.m.actions])))
-                        hints = [lit] + [h for h in hints if not str(h).startswith("replan_")]
+                        hints = [(lit,)] + [h for h in hints if not str(h[0]).startswith("replan_")]
                 elif r == z3.unsat:
                     return "fail", found, first
                 else:

@@ -261,3 +261,54 @@ def test_mask_progress_passes_the_shipped_specs_and_is_not_run_outside_its_fragm
     space, subs = subtask_formulas(load_spec(d))
     assert not fetch_progress.applicable(space, subs)
     assert not [c for c in default_checks(subs, space) if c[0] == "mask_progress"]
+
+
+# -- the scripted plans tried first by the mask-obeying maximal-reward query ---------------------------
+
+@pytest.mark.parametrize("name", SPACES)
+def test_scripted_plans_are_mask_obeying_goal_reaching_model_trajectories(name):
+    """Each plan of FetchModel.existential_plans fixes the whole trajectory of the nominal model;
+    decoded and re-checked in Python (formulas by mrbt_jax.logic.evaluate, steps by the
+    over-approximation's one-step rules), it reaches the goal, keeps every psi once true, obeys the
+    shipped spec's masks at every step and completes each subtask while that subtask is ticked: a
+    witness of maximal reward, subtask order and mask liveness, so verification can start from it."""
+    space = envs.task_space(name)
+    _, subs = subtask_formulas(load_spec(_spec(name)))
+    H = 25
+    m = fm.make_model(name, horizon=H)
+    plans = m.existential_plans()
+    assert len(plans) == 2 * m.num_targets  # lift 0 and 3, per mission
+    checker = fm.StepChecker(name)
+    for plan in plans:
+        solver = z3.Solver()
+        solver.add(*m.existential_constraints(), *plan)
+        assert solver.check() == z3.sat
+        traj = m.decode_trajectory(solver.model())
+        task = {k: space.schema.domain("target").values.index(v) for k, v in traj["task"].items()}
+        preds = [s["predicates"] for s in traj["steps"]]
+        psi = [[bool(evaluate(st.completion, p, task)) for p in preds] for st in subs]
+        phi = [[bool(evaluate(st.proximity, p, task)) for p in preds] for st in subs]
+        goal = [bool(evaluate(parse_formula(space.goal, space), p, task)) for p in preds]
+        assert goal[-1] and not goal[0]
+        completed_ticked = set()
+        for t in range(H - 1):
+            for i in range(len(subs)):
+                assert not (psi[i][t] and not psi[i][t + 1])  # non-regressive
+            if goal[t]:
+                break
+            assert checker.violations(preds[t], fm.ACTIONS.index(traj["actions"][t]), preds[t + 1]) == []
+            ticked = next((i for i in range(len(subs)) if not psi[i][t]), None)
+            if ticked is None:
+                continue
+            mask = subs[ticked].interact_mask if phi[ticked][t] else subs[ticked].navigate_mask
+            assert space.actions.index(traj["actions"][t]) in mask
+            if psi[ticked][t + 1]:
+                completed_ticked.add(ticked)
+        assert completed_ticked == set(range(len(subs)))
+
+
+def test_scripted_plans_that_the_horizon_cannot_hold_are_left_out():
+    # approach 5 + descend 6 + close 2 + carry 3 = 16 actions; with the lift 19
+    assert len(fm.make_model("pickandplace", horizon=17).existential_plans()) == 1
+    assert len(fm.make_model("pickandplace", horizon=16).existential_plans()) == 0
+    assert len(fm.make_model("pickandplace2", horizon=20).existential_plans()) == 4
