@@ -558,7 +558,11 @@ def readme_table(rows: list[dict]) -> str:
                 where |= {r["device"] for r in cell}
             means.append(" / ".join(parts))
         engine = "MiniGrid (JAX)" if ts in MINIGRID else line[ts]
-        seed_text = str(seeds[0]) if len(set(seeds)) == 1 else "/".join(map(str, seeds[::2]))
+        det, stoch = "/".join(map(str, seeds[::2])), "/".join(map(str, seeds[1::2]))
+        # one count where every cell has it, else per ablation, and per dynamics (deterministic /
+        # stochastic) where those differ and any stochastic cell has run
+        seed_text = (str(seeds[0]) if len(set(seeds)) == 1 else det if det == stoch or not any(seeds[1::2])
+                     else f"{det} / {stoch}")
         out.append(f"| {TASK_SPACE_NAMES[ts]} | {' | '.join(means)} | {seed_text} | "
                    f"{engine}, {'/'.join(sorted(where))} |")
     return "\n".join(out)

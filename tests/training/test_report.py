@@ -122,6 +122,19 @@ def test_tables_and_figures_come_from_the_two_files(tmp_path):
     assert "| LockedRoom |" in (tmp_path / "t.md").read_text()
 
 
+def test_readme_seed_counts_are_per_ablation_and_dynamics(tmp_path):
+    data = tmp_path / "data"
+    report.add_runs(data, [make_run_folder(tmp_path / "run-a"), make_run_folder(tmp_path / "run-b", ablation="rbt")],
+                    None)
+    rows = rows_of(data)
+    line = lambda rs: next(x for x in report.readme_table(rs).splitlines() if x.startswith("| LockedRoom |"))  # noqa: E731
+    # two seeds each of RBT and MRBT, deterministic only: one count per ablation
+    assert line(rows).split(" | ")[3:6] == ["0.79 / -", "0.79 / -", "0/0/2/2"]
+    # one stochastic MRBT seed beside them: the counts are given per dynamics, deterministic first
+    stochastic = dict(rows[0], run_id="run-c", stochastic="true", config="lockedroom_stochastic")
+    assert line(rows + [stochastic]).split(" | ")[3:6] == ["0.79 / -", "0.79 / 0.78", "0/0/2/2 / 0/0/0/1"]
+
+
 def error_line(capsys, argv) -> str:
     with pytest.raises(SystemExit) as e:
         report.main(argv)
