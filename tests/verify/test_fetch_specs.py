@@ -89,7 +89,8 @@ def test_shipped_existential_specs_pass():
 def test_shipped_specs_pass_every_default_check(name):
     report = verify_spec(f"experiments/specs/{name}.yaml", VerifyConfig(timeout_s=60.0, inconclusive="reject"))
     assert report.passed, report.table()
-    assert len(report.results) == 12  # the paper's five (9 checks), mask liveness x 2, subtask order
+    # the paper's five (9 checks), mask liveness x 2, subtask order, mask progress x 2
+    assert [r.spec for r in report.results].count("mask_progress") == 2 and len(report.results) == 14
     assert all(r.seconds < 60 for r in report.results)
     liveness = [r for r in report.results if r.spec == "mask_liveness"]
     assert all("10 of them witnesses of subtask_order" in r.detail for r in liveness), report.table()
