@@ -10,7 +10,8 @@ not hold, with one nominal step per allowed action (FetchModel.nominal_step).
 
 "Closer" is read from phi_i's comparisons of float expressions: `x <= y` (or `<`) is off by
 max(0, x - y), `x >= y` by max(0, y - x); a conjunction's distance is the sum of its parts'; a
-disjunction is brought closer when any disjunct is. An action brings phi_i closer when phi_i
+disjunction is brought closer when any disjunct is (inside a conjunction it is as far off as its
+nearest disjunct). An action brings phi_i closer when phi_i
 becomes true or that distance falls. A navigation mask that, somewhere, has no such action
 (for example carrying the block with only +z when phi_i asks for the target's x and y) fails, and
 the counterexample is that state. Passing shows progress is always possible, not that phi_i is
@@ -59,6 +60,13 @@ def _zmax0(x):
     return z3.If(x > 0, x, z3.RealVal(0))
 
 
+def _zmin(xs):
+    out = xs[0]
+    for x in xs[1:]:
+        out = z3.If(x < out, x, out)
+    return out
+
+
 def closer(e: ir.Expr, before: Encoder, after: Encoder):
     """(distance before, distance after, closer): Z3 terms for expression e of phi."""
     if isinstance(e, ir.Formula):
@@ -74,8 +82,9 @@ def closer(e: ir.Expr, before: Encoder, after: Encoder):
         d0, d1 = z3.Sum([p[0] for p in parts]), z3.Sum([p[1] for p in parts])
         return d0, d1, d1 < d0
     if isinstance(e, ir.BoolOp) and e.op == "or":
+        # closer when any disjunct is; inside a conjunction it counts as far off as its nearest disjunct
         parts = [closer(x, before, after) for x in e.args]
-        return None, None, z3.Or([p[2] for p in parts])
+        return _zmin([p[0] for p in parts]), _zmin([p[1] for p in parts]), z3.Or([p[2] for p in parts])
     raise OutsideFragment(f"{type(e).__name__} {getattr(e, 'op', '')}".strip())
 
 
@@ -109,7 +118,8 @@ def check_subtask(space: TaskSpace, subs: Sequence[SubtaskFormulas], i: int, tim
     solver.set("timeout", max(1, int(timeout_s * 1000)))
     # s: any state of the model's bounds with the targets of the reset distribution (the free-start
     # constraints), a nominal gripper state, subtask i ticked, phi_i false, the goal not reached
-    solver.add(*[c for c in m.constraints if _mentions_only(c, s, m)])
+    own = {str(x) for x in [*s.g, *s.b, s.w, s.closed, *s.gv, *s.bv, s.done, s.held, *m.static, *m.task_vars.values()]}
+    solver.add(*[c for c in m.constraints if _mentions_only(c, own)])
     solver.add(m.nominal_invariant(s), *[v == 0 for v in s.gv + s.bv])
     solver.add(*psi[:i], z3.Not(psi[i]), z3.Not(phi), z3.Not(goal))
     # the block within the grip's reach: over the workspace in x and y (a block beyond it has fallen
@@ -161,10 +171,9 @@ def check_subtask(space: TaskSpace, subs: Sequence[SubtaskFormulas], i: int, tim
     return res
 
 
-def _mentions_only(c, s: fm.FetchStep, m: fm.FetchModel) -> bool:
-    """Whether constraint c of the one-step model is about s_0 (and the static targets / task) alone."""
-    mine = {str(x) for x in [*s.g, *s.b, s.w, s.closed, *s.gv, *s.bv, s.done, s.held, *m.static,
-                             *m.task_vars.values()]}
+def _mentions_only(c, mine: set[str]) -> bool:
+    """Whether constraint c of the one-step model names no variable outside `mine` (the names of s_0's
+    variables, the static targets and the task)."""
     seen, todo = set(), [c]
     while todo:
         e = todo.pop()

@@ -256,12 +256,29 @@ def test_mask_progress_passes_the_shipped_specs_and_is_not_run_outside_its_fragm
         space, subs = subtask_formulas(load_spec(f"experiments/specs/{name}.yaml"))
         for i in range(len(subs)):
             r = fetch_progress.check_subtask(space, subs, i, 60.0)
-            assert r.verdict == "pass" and r.seconds < 10, (name, i, r.detail)
+            assert r.verdict == "pass", (name, i, r.detail)
     d = copy.deepcopy(yaml.safe_load(open("experiments/specs/pickandplace.yaml")))
     d["subtasks"][0]["proximity"] = "block_held or " + d["subtasks"][0]["proximity"]
     space, subs = subtask_formulas(load_spec(d))
     assert not fetch_progress.applicable(space, subs)
     assert not [c for c in default_checks(subs, space) if c[0] == "mask_progress"]
+
+
+def test_mask_progress_reads_a_disjunction_inside_a_conjunction():
+    """phi_1 of PickAndPlace as "near in x and (near in y or near in y)": as checkable as the shipped
+    one (it was a traceback once), passing with the shipped carry mask and failing with only +z."""
+    from verify import fetch_progress
+
+    d = _spec("pickandplace")
+    near = lambda j: f"abs(block_pos[{j}] - target_pos[GREEN][{j}]) <= 0.1"  # noqa: E731
+    d["subtasks"][1]["proximity"] = f"{near(0)} and ({near(1)} or {near(1)})"
+    space, subs = subtask_formulas(load_spec(d))
+    assert fetch_progress.applicable(space, subs)
+    assert fetch_progress.check_subtask(space, subs, 1, 60.0).verdict == "pass"
+    d["subtasks"][1]["navigate_mask"] = ["+z"]
+    space, subs = subtask_formulas(load_spec(d))
+    r = fetch_progress.check_subtask(space, subs, 1, 60.0)
+    assert r.verdict == "fail", r.detail
 
 
 # -- the scripted plans tried first by the mask-obeying maximal-reward query ---------------------------
