@@ -21,8 +21,9 @@ finishes each run sooner for fewer runs at once (docs/performance.md, "Fetch on 
 At `time_limit` seconds, or on SIGINT / SIGTERM to this command (Ctrl-C, `kill`), every run still
 going gets SIGINT (its last checkpoint stays; SIGKILL 30 s later), the summary is printed and the
 command exits with status 3; 0 when every run finished, 1 when one failed.
-`prune=latest` keeps only each run's latest checkpoint and drops the checkpoints of finished runs
-(what is needed to resume, and no more to move between machines).
+`prune=latest` keeps only each run's latest checkpoint: what an unfinished run needs to resume, and
+a finished run's final policy (for experiments.evaluate and experiments.fetch_outcomes); no more to
+move between machines.
 """
 
 from __future__ import annotations
@@ -161,9 +162,6 @@ def to_start(jobs: list[Job], free: list[int], slots: int, per_run: int = 1) -> 
 def prune(run_dir: Path) -> None:
     ckpts = run_dir / "checkpoints"
     if not ckpts.is_dir():
-        return
-    if (run_dir / "final_eval.json").exists():
-        shutil.rmtree(ckpts)
         return
     keep = latest_checkpoint(run_dir)
     for p in ckpts.iterdir():

@@ -7,7 +7,7 @@ import os
 import pytest
 import yaml
 
-from experiments.parallel import Job, main, parse_cores, read_jobs, to_start
+from experiments.parallel import Job, main, parse_cores, prune, read_jobs, to_start
 from mrbt_jax.cli import UsageError
 from tests.training.toy_envs import corridor_spec
 
@@ -33,7 +33,11 @@ def test_runs_finish_then_are_skipped_and_a_stopped_run_resumes(tmp_path, capsys
     for name, seed in (("a", 0), ("b", 1)):
         final = json.loads((out / name / "final_eval.json").read_text())
         assert final["per_run"][0]["seed"] == seed
-        assert not (out / name / "checkpoints").exists()  # pruned: finished runs need none
+        # pruned to the final policy: the one checkpoint left is the last update's
+        ppo = yaml.safe_load((out / name / "config.yaml").read_text())["ppo"]
+        steps = json.loads((out / name / "summary.json").read_text())["env_steps_per_run"]
+        last = steps // (ppo["num_envs"] * ppo["num_steps"])
+        assert [p.name for p in (out / name / "checkpoints").iterdir()] == [f"{last:08d}"]
         assert "run folder" in (out / "logs" / f"{name}.log").read_text()
     before = (out / "a" / "final_eval.json").stat().st_mtime_ns
     capsys.readouterr()
@@ -52,6 +56,33 @@ def test_runs_finish_then_are_skipped_and_a_stopped_run_resumes(tmp_path, capsys
     (out / "c" / "final_eval.json").unlink()
     assert main([f"jobs={slow}", f"out={out}", "cores=1"]) == 0
     assert "resumed from" in (out / "logs" / "c.log").read_text()
+
+
+def test_prune_latest_keeps_each_runs_newest_complete_checkpoint(tmp_path):
+    def folder(name, steps, finished):
+        run = tmp_path / name
+        for step, complete in steps:
+            (run / "checkpoints" / f"{step:08d}").mkdir(parents=True)
+            if complete:
+                (run / "checkpoints" / f"{step:08d}" / "metrics.npz").write_bytes(b"")
+        if finished:
+            (run / "final_eval.json").write_text("{}")
+        return run
+
+    def left(run):
+        return sorted(p.name for p in (run / "checkpoints").iterdir())
+
+    finished = folder("finished", [(5, True), (10, True)], True)
+    prune(finished)
+    assert left(finished) == ["00000010"]  # the final policy stays for evaluate / fetch_outcomes
+    # a checkpoint cut off while being written (no metrics.npz) is not the one to resume from
+    stopped = folder("stopped", [(5, True), (10, True), (15, False)], False)
+    prune(stopped)
+    assert left(stopped) == ["00000010"]
+    unsaved = folder("unsaved", [(5, False)], False)
+    prune(unsaved)
+    assert left(unsaved) == []
+    prune(tmp_path / "never_started")  # no folder: nothing to do
 
 
 def test_finished_runs_are_skipped_and_the_time_limit_stops_the_rest(tmp_path, capsys):
