@@ -2,7 +2,7 @@
 
     python -m experiments.bench [suite=env|train|all] [device=cpu|gpu] [out=results/bench]
         [min_log2=8] [max_log2=20] [log2_step=2] [log2s=8,13,16] [tasks=doorkey,lockedroom]
-        [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432]
+        [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432] [unroll=1]
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [z3_steps=1000] [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
         [train_budget_s=0] [train_trace=0] [train_dtypes=float32]
@@ -14,6 +14,8 @@ Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside l
   MRBT tick through MRBTWrapper, reward and action mask), `xminigrid`, `navix` (lazily imported,
   skipped with a message when missing). Each rollout runs T = clamp(target_steps / n, 16, steps)
   steps per call; the carry keeps each library's observation so nothing is dead-code eliminated.
+  unroll=K puts K steps into each iteration of the rollout's scan, for every workload alike (on a
+  GPU each iteration ends with a device-to-host read of the loop's condition).
 - env, Python workloads (python=1): the paper's stack, Farama minigrid stepped in Python with and
   without the Python MRBT (one env, then gymnasium AsyncVectorEnv over one process per core), and
   `farama+mrbt+z3`: one env whose MRBT formulas are each decided by a fresh Z3 solver per step,
@@ -54,7 +56,7 @@ PYTHON_WORKLOADS = ("farama", "farama+mrbt", "farama+mrbt+z3", "farama-vec", "fa
 OPTS = {
     "suite": "all", "device": "cpu", "out": "results/bench", "min_log2": "8", "max_log2": "20",
     "log2_step": "2", "log2s": "", "tasks": ",".join(TASKS), "workloads": ",".join(WORKLOADS),
-    "steps": "256", "target_steps": str(2**25), "min_steps": "16", "repeats": "3", "autoreset": "1",
+    "steps": "256", "target_steps": str(2**25), "min_steps": "16", "unroll": "1", "repeats": "3", "autoreset": "1",
     "order": "asc", "budget_s": "0", "python": "1", "python_steps": "3000", "z3_steps": "1000",
     "vector_workers": "auto",
     "vector_steps": "400",
@@ -80,7 +82,7 @@ def parse_opts(argv):
         bad = [x for x in _list(opts[name]) if x not in valid]
         if bad:
             raise UsageError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
-    for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "repeats", "python_steps",
+    for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "unroll", "repeats", "python_steps",
               "z3_steps", "vector_steps", "train_updates", "train_trace"):
         parse_int(k, opts[k], minimum=0 if k in ("min_log2", "train_trace") else 1)
     for k in ("log2s", "train_log2s"):
@@ -154,7 +156,7 @@ def spec_mapping(spec):
     return spec.to_dict()
 
 
-def make_ours(task, n, steps, mrbt, autoreset=True):
+def make_ours(task, n, steps, mrbt, autoreset=True, unroll=1):
     import jax
 
     from experiments.bench.baselines.jax_peers import Rollout, random_scan
@@ -188,19 +190,19 @@ def make_ours(task, n, steps, mrbt, autoreset=True):
         obs, state, reward, _, _, _ = batch_step_of(env)(jax.random.split(key, n), state, actions, params)
         return (obs, state), reward
 
-    return Rollout(init, random_scan(step_all, env.num_actions, n, steps), meta)
+    return Rollout(init, random_scan(step_all, env.num_actions, n, steps, unroll), meta)
 
 
-def make_rollout(workload, task, n, steps, autoreset):
+def make_rollout(workload, task, n, steps, autoreset, unroll=1):
     from experiments.bench.baselines import jax_peers
 
     if workload == "ours":
-        return make_ours(task, n, steps, mrbt=False, autoreset=autoreset)
+        return make_ours(task, n, steps, mrbt=False, autoreset=autoreset, unroll=unroll)
     if workload == "ours+mrbt":
-        return make_ours(task, n, steps, mrbt=True, autoreset=autoreset)
+        return make_ours(task, n, steps, mrbt=True, autoreset=autoreset, unroll=unroll)
     if workload == "xminigrid":
-        return jax_peers.make_xminigrid(task, n, steps, autoreset)
-    return jax_peers.make_navix(task, n, steps, autoreset)
+        return jax_peers.make_xminigrid(task, n, steps, autoreset, unroll)
+    return jax_peers.make_navix(task, n, steps, autoreset, unroll)
 
 
 # -- measurement --------------------------------------------------------------------------------
@@ -286,6 +288,7 @@ def env_suite(opts, log, checkpoint=lambda rows: None):
     tasks, workloads = _list(opts["tasks"]), _list(opts["workloads"])
     autoreset = opts["autoreset"] not in ("0", "false", "False")
     repeats = int(opts["repeats"])
+    unroll = int(opts["unroll"])
     clock = Clock(opts["budget_s"])
     dead: dict[tuple, str] = {}  # (workload, task) -> why no larger batch is tried
     metas = {}
@@ -296,7 +299,7 @@ def env_suite(opts, log, checkpoint=lambda rows: None):
         steps = rollout_steps(n, opts)
         for task in tasks:
             for w in workloads:
-                base = {"suite": "env", "workload": w, "task": task, "envs": n, "steps": steps}
+                base = {"suite": "env", "workload": w, "task": task, "envs": n, "steps": steps, "unroll": unroll}
                 if (w, task) in dead:
                     rows.append({**base, "status": "skipped", "why": dead[(w, task)]})
                     continue
@@ -304,7 +307,7 @@ def env_suite(opts, log, checkpoint=lambda rows: None):
                     rows.append({**base, "status": "skipped", "why": f"budget_s={opts['budget_s']} used up"})
                     continue
                 try:
-                    rollout = make_rollout(w, task, n, steps, autoreset)
+                    rollout = make_rollout(w, task, n, steps, autoreset, unroll)
                     metas[(w, task)] = rollout.meta
                     row = {**base, **measure_rollout(rollout, n, steps, repeats), "status": "ok"}
                 except ImportError as e:  # a peer library that is not installed

@@ -33,6 +33,8 @@ def test_options_are_validated():
         bench.parse_opts(["train_dtypes=float32,float16"])
     with pytest.raises(SystemExit, match="train_trace must be"):
         bench.parse_opts(["train_trace=yes"])
+    with pytest.raises(SystemExit, match="unroll must be a positive int"):
+        bench.parse_opts(["unroll=0"])
     with pytest.raises(SystemExit, match="log2s must be a comma list of ints"):
         bench.parse_opts(["log2s=8,x"])
     opts = bench.parse_opts(["min_log2=8", "max_log2=13", "log2_step=2"])
@@ -73,6 +75,25 @@ def test_env_suite_paper_stack_and_peers(tmp_path):
     (out / "bench.md").unlink()
     bench.main([f"plot={out / 'bench.json'}"], log=lambda *_: None)
     assert (out / "bench.md").read_text() == md
+
+
+def test_unrolled_rollout_steps_the_same_envs():
+    """unroll=K changes only how the scan's loop is cut: the same 8 steps, the same rewards and
+    states as unroll=1 (the checksum is the reward sum; the carry is compared leaf by leaf)."""
+    import jax
+    import numpy as np
+
+    out = {}
+    for unroll in (1, 4):
+        rollout = bench.make_rollout("ours", "doorkey", 16, 8, autoreset=True, unroll=unroll)
+        start = rollout.init(jax.random.PRNGKey(3))
+        carry, reward_sum = jax.jit(rollout.run)(start, jax.random.PRNGKey(4))
+        out[unroll] = (float(reward_sum), jax.tree_util.tree_leaves(carry))
+    start_leaves = jax.tree_util.tree_leaves(start)
+    assert any(not np.array_equal(a, b) for a, b in zip(start_leaves, out[1][1]))  # the envs moved
+    assert out[1][0] == out[4][0]
+    for a, b in zip(out[1][1], out[4][1]):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 @pytest.mark.slow

@@ -49,9 +49,10 @@ def _version(dist: str) -> str:
         return "unknown"
 
 
-def random_scan(step_all, num_actions: int, n: int, steps: int):
+def random_scan(step_all, num_actions: int, n: int, steps: int, unroll: int = 1):
     """run(carry, key): `steps` steps of step_all(carry, actions, step_key) -> (carry, reward[n]),
-    with uniform random actions; every library draws its actions the same way."""
+    with uniform random actions; every library draws its actions the same way. `unroll` steps
+    go into one iteration of the scan's loop (lax.scan's `unroll`), the same for every library."""
 
     def run(carry, key):
         def body(c, t):
@@ -60,7 +61,7 @@ def random_scan(step_all, num_actions: int, n: int, steps: int):
             c, reward = step_all(c, actions, k_step)
             return c, jnp.sum(reward)
 
-        carry, rewards = jax.lax.scan(body, carry, jnp.arange(steps))
+        carry, rewards = jax.lax.scan(body, carry, jnp.arange(steps), unroll=unroll)
         return carry, jnp.sum(rewards)
 
     return run
@@ -84,7 +85,7 @@ def load_navix():
     return nx, placed
 
 
-def make_xminigrid(task: str, n: int, steps: int, autoreset: bool = True) -> Rollout:
+def make_xminigrid(task: str, n: int, steps: int, autoreset: bool = True, unroll: int = 1) -> Rollout:
     xm = load_xminigrid()
     from xminigrid.wrappers import GymAutoResetWrapper
 
@@ -103,10 +104,10 @@ def make_xminigrid(task: str, n: int, steps: int, autoreset: bool = True) -> Rol
     meta = {"library": "xminigrid", "version": _version("xminigrid"), "env_id": XMINIGRID_IDS[task],
             "observation": f"{int(params.view_size)}x{int(params.view_size)} see-through view",
             "autoreset": "GymAutoResetWrapper" if autoreset else "off"}
-    return Rollout(init, random_scan(step_all, num_actions, n, steps), meta)
+    return Rollout(init, random_scan(step_all, num_actions, n, steps, unroll), meta)
 
 
-def make_navix(task: str, n: int, steps: int, autoreset: bool = True) -> Rollout:
+def make_navix(task: str, n: int, steps: int, autoreset: bool = True, unroll: int = 1) -> Rollout:
     nx, placed = load_navix()
     env = nx.make(NAVIX_IDS[task], disable_autoreset=not autoreset)
     num_actions = len(env.action_set)
@@ -121,4 +122,4 @@ def make_navix(task: str, n: int, steps: int, autoreset: bool = True) -> Rollout
     meta = {"library": "navix", "version": _version("navix"), "env_id": NAVIX_IDS[task],
             "observation": "default (" + getattr(env.observation_fn, "__name__", "symbolic") + ")",
             "autoreset": "built-in" if autoreset else "off", "placeholders": placed}
-    return Rollout(init, random_scan(step_all, num_actions, n, steps), meta)
+    return Rollout(init, random_scan(step_all, num_actions, n, steps, unroll), meta)
