@@ -77,6 +77,7 @@ def test_env_suite_paper_stack_and_peers(tmp_path):
     assert (out / "bench.md").read_text() == md
 
 
+@pytest.mark.slow  # two rollout compiles (about 20-40 s on 2 cores)
 def test_unrolled_rollout_steps_the_same_envs():
     """unroll=K changes only how the scan's loop is cut: the same 8 steps, the same rewards and
     states as unroll=1 (the checksum is the reward sum; the carry is compared leaf by leaf)."""
