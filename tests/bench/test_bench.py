@@ -77,6 +77,17 @@ def test_env_suite_paper_stack_and_peers(tmp_path):
     assert (out / "bench.md").read_text() == md
 
 
+def test_unroll_reaches_the_rollout_scan():
+    """The option is not dropped on the way: the traced rollout's scan carries unroll=4."""
+    import jax
+
+    rollout = bench.make_rollout("ours", "doorkey", 16, 8, autoreset=True, unroll=4)
+    start = jax.eval_shape(rollout.init, jax.random.PRNGKey(0))
+    jaxpr = jax.make_jaxpr(rollout.run)(start, jax.random.PRNGKey(1))
+    scans = [e for e in jaxpr.jaxpr.eqns if e.primitive.name == "scan"]
+    assert [e.params["unroll"] for e in scans] == [4]
+
+
 @pytest.mark.slow  # two rollout compiles (about 20-40 s on 2 cores)
 def test_unrolled_rollout_steps_the_same_envs():
     """unroll=K changes only how the scan's loop is cut: the same 8 steps, the same rewards and
