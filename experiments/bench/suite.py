@@ -501,7 +501,8 @@ def _mib(b):
 def render_markdown(result) -> str:
     meta, rows = result["meta"], result["rows"]
     md = [f"# Throughput benchmark ({meta['device_kind']}, jax {meta['jax']}, Python {meta['python']})", "",
-          f"Command: `{meta['command']}`  ", f"Date: {meta['date']}; autoreset: {meta['autoreset']}; "
+          f"Command: `{meta['command']}`  ",
+          *([f"XLA_FLAGS: `{meta['xla_flags']}`  "] if meta.get("xla_flags") else []), f"Date: {meta['date']}; autoreset: {meta['autoreset']}; "
           f"random uniform actions; steps/s = envs x T / best run time.", ""]
     env_rows = [r for r in rows if r["suite"] == "env"]
     for task in sorted({r["task"] for r in env_rows}):
@@ -670,6 +671,8 @@ def main(argv=None, log=print):
             "jax": jax.__version__, "python": platform.python_version(), "cpu_count": os.cpu_count(),
             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
             "command": "python -m experiments.bench " + " ".join(argv), "options": opts,
+            # compiler flags change the numbers (for example command buffers around while loops)
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "autoreset": opts["autoreset"] not in ("0", "false", "False")}
     result = {"meta": meta, "rows": [], "notes": []}
     out = Path(opts["out"])

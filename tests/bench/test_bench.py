@@ -77,6 +77,20 @@ def test_env_suite_paper_stack_and_peers(tmp_path):
     assert (out / "bench.md").read_text() == md
 
 
+def test_xla_flags_are_recorded(tmp_path, monkeypatch):
+    """Compiler flags change throughput, so a result names the XLA_FLAGS it ran under (and says
+    nothing about flags when there were none)."""
+    # read when the run starts; this process's backend is already up, so the flag is only recorded
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_enable_fast_math=false")
+    out = tmp_path / "flags"
+    bench.main(["suite=env", f"out={out}", "workloads=ours", "python=0", *TINY], log=lambda *_: None)
+    result, md = _load(out)
+    assert result["meta"]["xla_flags"] == "--xla_cpu_enable_fast_math=false"
+    assert "XLA_FLAGS: `--xla_cpu_enable_fast_math=false`" in md
+    without = {**result, "meta": {**result["meta"], "xla_flags": ""}}
+    assert "XLA_FLAGS" not in bench.render_markdown(without)
+
+
 def test_unroll_reaches_the_rollout_scan():
     """The option is not dropped on the way: the traced rollout's scan carries unroll=4."""
     import jax
