@@ -502,7 +502,8 @@ def render_markdown(result) -> str:
     meta, rows = result["meta"], result["rows"]
     md = [f"# Throughput benchmark ({meta['device_kind']}, jax {meta['jax']}, Python {meta['python']})", "",
           f"Command: `{meta['command']}`  ",
-          *([f"XLA_FLAGS: `{meta['xla_flags']}`  "] if meta.get("xla_flags") else []), f"Date: {meta['date']}; autoreset: {meta['autoreset']}; "
+          *([f"XLA_FLAGS: `{meta['xla_flags']}`  "] if meta.get("xla_flags") else []),
+          f"Date: {meta['date']}; autoreset: {meta['autoreset']}; "
           f"random uniform actions; steps/s = envs x T / best run time.", ""]
     env_rows = [r for r in rows if r["suite"] == "env"]
     for task in sorted({r["task"] for r in env_rows}):
