@@ -88,21 +88,44 @@ def _mission_features(tokens, vocab: int, encoding: str, dtype):
     return _MissionEmbedding(vocab, dtype=dtype)(tokens)
 
 
-class Conv2x2(nn.Module):
-    """A 2x2 VALID convolution written as "4 shifted views -> Dense" (im2col).
-
-    Same function class as nn.Conv(features, (2, 2), padding="VALID"), but it lowers to a plain
-    matmul: vmapping nn.Conv over per-seed parameters turns it into a grouped convolution, which
-    XLA:CPU runs ~10x slower; a batched matmul stays fast on every backend."""
+class _ViewsDense(nn.Module):
+    """nn.Dense over the concatenation of `views` without building it: one matmul per view with
+    that view's rows of the kernel, summed. Same parameters (names, shapes, initialisers) as
+    nn.Dense(features) on the concatenated input, so either form loads the other's checkpoints."""
 
     features: int
     dtype: jnp.dtype = jnp.float32
 
     @nn.compact
+    def __call__(self, views):
+        width = views[0].shape[-1]
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), (len(views) * width, self.features),
+                            jnp.float32).astype(self.dtype)
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
+        out = sum(jnp.matmul(v.astype(self.dtype), kernel[i * width:(i + 1) * width]) for i, v in enumerate(views))
+        return out + bias
+
+
+class Conv2x2(nn.Module):
+    """A 2x2 VALID convolution as matmuls over the 4 shifted views of its input.
+
+    Same function class as nn.Conv(features, (2, 2), padding="VALID"), but it lowers to plain
+    matmuls: vmapping nn.Conv over per-seed parameters turns it into a grouped convolution, which
+    XLA:CPU runs ~10x slower; a batched matmul stays fast on every backend. `form` "im2col"
+    concatenates the views into one patch tensor and multiplies once; "shifted" multiplies each
+    view by its block of the same kernel and sums, so no patch tensor is written (the GPU profile
+    puts the im2col concatenations at 17 % of a PPO update, docs/performance.md)."""
+
+    features: int
+    dtype: jnp.dtype = jnp.float32
+    form: str = "im2col"
+
+    @nn.compact
     def __call__(self, x):
-        patches = jnp.concatenate([x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]],
-                                  axis=-1)
-        return nn.Dense(self.features, dtype=self.dtype)(patches)
+        views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
+        if self.form == "shifted":
+            return _ViewsDense(self.features, self.dtype, name="Dense_0")(views)
+        return nn.Dense(self.features, dtype=self.dtype, name="Dense_0")(jnp.concatenate(views, axis=-1))
 
 
 class MiniGridActorCritic(nn.Module):
@@ -114,13 +137,14 @@ class MiniGridActorCritic(nn.Module):
     hidden: int = 64
     dtype: jnp.dtype = jnp.float32
     mission_encoding: str = "embedding"
+    conv: str = "im2col"  # Conv2x2.form
 
     @nn.compact
     def __call__(self, obs: Mapping[str, jax.Array]):
         img = obs["image"].astype(self.dtype)
         x = img
         for ch in (16, 32, 64):
-            x = nn.relu(Conv2x2(ch, self.dtype)(x))
+            x = nn.relu(Conv2x2(ch, self.dtype, self.conv)(x))
         feats = [x.reshape(*img.shape[:-3], -1)]
         if "mission" in obs:
             feats.append(_mission_features(obs["mission"], self.mission_vocab, self.mission_encoding, self.dtype))
@@ -156,20 +180,25 @@ class MLPActorCritic(nn.Module):
 COMPUTE_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
 #: mission encodings (`PPOConfig.mission_encoding`); "auto" is each network's default
 MISSION_ENCODINGS = ("auto", "onehot", "embedding")
+#: how the image network's 2x2 convolutions are computed (`PPOConfig.conv`, Conv2x2.form)
+CONV_FORMS = ("im2col", "shifted")
 
 
 def network_for(obs_example: Mapping[str, jax.Array], num_actions: int,
                 mission_vocab: int = DEFAULT_MISSION_VOCAB, compute_dtype: str = "float32",
-                mission_encoding: str = "auto") -> nn.Module:
-    """The paper's network for an observation layout: "image" -> CNN, "state" -> MLP."""
+                mission_encoding: str = "auto", conv: str = "im2col") -> nn.Module:
+    """The paper's network for an observation layout: "image" -> CNN, "state" -> MLP (`conv` is
+    then unused: it has no convolutions)."""
     if compute_dtype not in COMPUTE_DTYPES:
         raise ValueError(f"compute_dtype {compute_dtype!r}; valid: {', '.join(COMPUTE_DTYPES)}")
     if mission_encoding not in MISSION_ENCODINGS:
         raise ValueError(f"mission_encoding {mission_encoding!r}; valid: {', '.join(MISSION_ENCODINGS)}")
+    if conv not in CONV_FORMS:
+        raise ValueError(f"conv {conv!r}; valid: {', '.join(CONV_FORMS)}")
     dtype = COMPUTE_DTYPES[compute_dtype]
     encoding = {} if mission_encoding == "auto" else {"mission_encoding": mission_encoding}
     if "image" in obs_example:
-        return MiniGridActorCritic(num_actions, mission_vocab, dtype=dtype, **encoding)
+        return MiniGridActorCritic(num_actions, mission_vocab, dtype=dtype, conv=conv, **encoding)
     if "state" in obs_example:
         return MLPActorCritic(num_actions, mission_vocab, dtype=dtype, **encoding)
     raise ValueError(f"no network for observation keys {sorted(obs_example)}: expected 'image' (MiniGrid) "

@@ -29,7 +29,8 @@ import optax
 from flax import struct
 
 from mrbt_jax.autoreset import AutoReset, batch_step_of
-from mrbt_jax.networks import COMPUTE_DTYPES, DEFAULT_MISSION_VOCAB, MISSION_ENCODINGS, network_for, policy_inputs
+from mrbt_jax.networks import (COMPUTE_DTYPES, CONV_FORMS, DEFAULT_MISSION_VOCAB, MISSION_ENCODINGS, network_for,
+                               policy_inputs)
 from mrbt_jax.sharding import data_size, env_constraint
 
 #: logit given to forbidden actions: finite, so 0 * log p stays 0 and gradients stay finite
@@ -62,6 +63,9 @@ class PPOConfig:
     # feature extractor), "embedding" (a learned 8-d vector per word), "auto" (onehot for flat-vector
     # observations such as Fetch, embedding for MiniGrid images, where the measured results use it)
     mission_encoding: str = "auto"
+    # the image network's 2x2 convolutions: "im2col" (one matmul over concatenated patches) or
+    # "shifted" (a matmul per shifted view, summed; no patch tensor); same parameters, same function
+    conv: str = "im2col"
 
     @property
     def steps_per_update(self) -> int:
@@ -109,6 +113,8 @@ class PPOConfig:
         if self.mission_encoding not in MISSION_ENCODINGS:
             errs.append(f"mission_encoding must be one of {', '.join(MISSION_ENCODINGS)} "
                         f"(got {self.mission_encoding!r})")
+        if self.conv not in CONV_FORMS:
+            errs.append(f"conv must be one of {', '.join(CONV_FORMS)} (got {self.conv!r})")
         if not errs:
             if self.steps_per_update % self.minibatch_size:
                 errs.append(f"num_envs*num_steps = {self.steps_per_update} is not a multiple of "
@@ -297,7 +303,8 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
 
     # the network is chosen from the observation layout of one reset
     obs_shape = jax.eval_shape(lambda k: env.reset(k, env.default_params)[0], jax.random.key(0))
-    network = network_for(obs_shape, A, config.mission_vocab, config.compute_dtype, config.mission_encoding)
+    network = network_for(obs_shape, A, config.mission_vocab, config.compute_dtype, config.mission_encoding,
+                          config.conv)
 
     def init(key, env_params=None):
         env_params = env.default_params if env_params is None else env_params

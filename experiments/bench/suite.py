@@ -5,7 +5,7 @@
         [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432] [unroll=1]
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [z3_steps=1000] [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
-        [train_budget_s=0] [train_trace=0] [train_dtypes=float32]
+        [train_budget_s=0] [train_trace=0] [train_dtypes=float32] [train_convs=im2col]
     python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png from it
 
 Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside lax.scan):
@@ -30,8 +30,9 @@ device's peak bytes in use so far. budget_s > 0 stops starting new JAX measureme
 many seconds have passed (the rest is listed as skipped); train_budget_s likewise for training;
 order=desc measures the largest batch first, so a budget cut drops the smallest sizes.
 train_trace=1 runs each training size once more under `jax.profiler`: its device time by kernel
-(`us_per_step` there is per update) goes into the row and `out/trace-ppo-2e<log2>-<dtype>/kernels.json`.
-train_dtypes=float32,bfloat16 measures each size with each network computation dtype.
+(`us_per_step` there is per update) goes into the row and `out/trace-ppo-2e<log2>-<dtype>-<conv>/kernels.json`.
+train_dtypes=float32,bfloat16 measures each size with each network computation dtype;
+train_convs=im2col,shifted with each form of the network's 2x2 convolutions (`ppo.conv`).
 Writes bench.json, bench.md and (with matplotlib) bench.png into `out`.
 """
 
@@ -61,7 +62,7 @@ OPTS = {
     "vector_workers": "auto",
     "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
-    "train_trace": "0", "train_dtypes": "float32", "plot": "",
+    "train_trace": "0", "train_dtypes": "float32", "train_convs": "im2col", "plot": "",
 }
 
 
@@ -87,11 +88,12 @@ def parse_opts(argv):
         parse_int(k, opts[k], minimum=0 if k in ("min_log2", "train_trace") else 1)
     for k in ("log2s", "train_log2s"):
         parse_int_list(k, opts[k], minimum=0)
-    from mrbt_jax.networks import COMPUTE_DTYPES
+    from mrbt_jax.networks import COMPUTE_DTYPES, CONV_FORMS
 
-    bad = [x for x in _list(opts["train_dtypes"]) if x not in COMPUTE_DTYPES]
-    if bad or not _list(opts["train_dtypes"]):
-        raise UsageError(f"train_dtypes: unknown {bad}; valid: {', '.join(COMPUTE_DTYPES)}")
+    for key, valid in (("train_dtypes", COMPUTE_DTYPES), ("train_convs", CONV_FORMS)):
+        bad = [x for x in _list(opts[key]) if x not in valid]
+        if bad or not _list(opts[key]):
+            raise UsageError(f"{key}: unknown {bad}; valid: {', '.join(valid)}")
     for k in ("budget_s", "train_budget_s"):
         parse_float(k, opts[k])
     return opts
@@ -392,11 +394,12 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
     updates = int(opts["train_updates"])
     clock = Clock(opts["train_budget_s"])
     rows = []
-    sizes = [(log2, dt) for log2 in ordered({int(x) for x in _list(opts["train_log2s"])}, opts)
-             for dt in _list(opts["train_dtypes"])]
-    for log2, dtype in sizes:
+    sizes = [(log2, dt, conv) for log2 in ordered({int(x) for x in _list(opts["train_log2s"])}, opts)
+             for dt in _list(opts["train_dtypes"]) for conv in _list(opts["train_convs"])]
+    for log2, dtype, conv in sizes:
         n = 2**log2
-        base = {"suite": "train", "workload": "ppo+mrbt", "task": task, "envs": n, "compute_dtype": dtype}
+        base = {"suite": "train", "workload": "ppo+mrbt", "task": task, "envs": n, "compute_dtype": dtype,
+                "conv": conv}
         if clock.over():
             rows.append({**base, "status": "skipped", "why": f"train_budget_s={opts['train_budget_s']} used up"})
             continue
@@ -405,7 +408,8 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
         fast = ppo.PRESETS["fast"]
         minibatches = fast["num_envs"] * fast["num_steps"] // fast["minibatch_size"]  # 4, as the preset
         cfg = ppo.make_config("fast", total_steps=per_update * updates, num_envs=n,
-                              minibatch_size=per_update // minibatches, window=per_update, compute_dtype=dtype)
+                              minibatch_size=per_update // minibatches, window=per_update, compute_dtype=dtype,
+                              conv=conv)
         try:
             trainer = ppo.make_trainer(cfg, env)
             key = jax.random.PRNGKey(0)
@@ -429,7 +433,7 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             success = int(metrics["successes"].sum())
             kernels = None
             if int(opts["train_trace"]):
-                kernels, rs = trace_train_call(compiled, rs, params, Path(opts["out"]) / f"trace-ppo-2e{log2}-{dtype}",
+                kernels, rs = trace_train_call(compiled, rs, params, Path(opts["out"]) / f"trace-ppo-2e{log2}-{dtype}-{conv}",
                                                updates)
             del rs
         except Exception as e:  # noqa: BLE001 - keep what was measured
@@ -452,7 +456,7 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             row["kernels"] = kernels
         rows.append(row)
         checkpoint(rows)
-        log(f"  ppo+mrbt {task} envs=2^{log2:<2d} {dtype:8s} {row['steps_per_s']:11.4g} env steps/s"
+        log(f"  ppo+mrbt {task} envs=2^{log2:<2d} {dtype:8s} {conv:7s} {row['steps_per_s']:11.4g} env steps/s"
             f"  compile {compile_s:6.2f} s  run {run_s:.2f} s ({updates} updates)")
         gc.collect()
     return rows, [], {"preset": "fast (num_envs, minibatch_size = 1/4 of a rollout, window overridden)"}
@@ -570,15 +574,16 @@ def render_markdown(result) -> str:
     tr = [r for r in rows if r["suite"] == "train"]
     if tr:
         md += ["## Full PPO training with MRBT", "",
-               "| task | envs | network dtype | updates/call | env steps/s | compile (s) | run (s) | program MiB |",
-               "|---|---:|---|---:|---:|---:|---:|---:|"]
+               "| task | envs | network dtype | conv | updates/call | env steps/s | compile (s) | run (s) | program MiB |",
+               "|---|---:|---|---|---:|---:|---:|---:|---:|"]
         for r in tr:
-            dt = r.get("compute_dtype", "float32")  # JSONs from before the option
+            # JSONs from before the options
+            dt, conv = r.get("compute_dtype", "float32"), r.get("conv", "im2col")
             if r["status"] != "ok":
-                md.append(f"| {r['task']} | {r['envs']} | {dt} | | {r['status']} | | | |")
+                md.append(f"| {r['task']} | {r['envs']} | {dt} | {conv} | | {r['status']} | | | |")
                 continue
             tot = _program_total(r.get("program_bytes"))
-            md.append(f"| {r['task']} | {r['envs']} | {dt} | {r['updates']} | {_fmt(r['steps_per_s'])} | "
+            md.append(f"| {r['task']} | {r['envs']} | {dt} | {conv} | {r['updates']} | {_fmt(r['steps_per_s'])} | "
                       f"{r['compile_s']:.1f} | {r['run_s']:.2f} | {_mib(tot)} |")
         md.append("")
     if result.get("notes"):

@@ -31,6 +31,10 @@ def test_options_are_validated():
         bench.parse_opts(["workloads=ours,gymnax"])
     with pytest.raises(SystemExit, match="train_dtypes: unknown"):
         bench.parse_opts(["train_dtypes=float32,float16"])
+    with pytest.raises(SystemExit, match=r"train_convs: unknown \['fft'\]; valid: im2col, shifted"):
+        bench.parse_opts(["train_convs=im2col,fft"])
+    with pytest.raises(SystemExit, match="train_convs: unknown"):
+        bench.parse_opts(["train_convs="])
     with pytest.raises(SystemExit, match="train_trace must be"):
         bench.parse_opts(["train_trace=yes"])
     with pytest.raises(SystemExit, match="unroll must be a positive int"):
@@ -126,18 +130,20 @@ def test_unrolled_rollout_steps_the_same_envs():
 def test_train_suite(tmp_path):
     out = tmp_path / "t"
     bench.main(["suite=train", "device=cpu", f"out={out}", "train_log2s=4", "train_updates=1",
-                "train_trace=1", "train_dtypes=float32,bfloat16"], log=lambda *_: None)
+                "train_trace=1", "train_dtypes=float32,bfloat16", "train_convs=im2col,shifted"], log=lambda *_: None)
     result, md = _load(out)
-    row, row16 = result["rows"]
-    assert [row["compute_dtype"], row16["compute_dtype"]] == ["float32", "bfloat16"]
+    row, row_shifted, row16, row16_shifted = result["rows"]
+    assert [(r["compute_dtype"], r["conv"]) for r in result["rows"]] == [
+        ("float32", "im2col"), ("float32", "shifted"), ("bfloat16", "im2col"), ("bfloat16", "shifted")]
     assert row16["status"] == "ok" and row16["steps"] == 16 * 64
-    assert "| lockedroom | 16 | bfloat16 | 1 |" in md
+    assert row_shifted["status"] == row16_shifted["status"] == "ok"
+    assert "| lockedroom | 16 | bfloat16 | im2col | 1 |" in md and "| lockedroom | 16 | float32 | shifted | 1 |" in md
     assert row["status"] == "ok" and row["steps"] == 16 * 64
     assert row["steps_per_s"] == pytest.approx(row["steps"] / row["run_s"])
     # the traced call's kernel table: device time summed by name, also written beside the trace
     kernels = row["kernels"]
     assert kernels["device_busy_us"] > 0 and kernels["top"]
     assert sum(k["us"] for k in kernels["top"]) <= kernels["device_busy_us"] * (1 + 1e-9)
-    written = json.loads((out / "trace-ppo-2e4-float32" / "kernels.json").read_text())
+    written = json.loads((out / "trace-ppo-2e4-float32-im2col" / "kernels.json").read_text())
     assert written["device_busy_us"] == pytest.approx(kernels["device_busy_us"])
     assert "Full PPO training with MRBT" in md

@@ -1,0 +1,85 @@
+"""The image network's two forms of its 2x2 convolutions (`PPOConfig.conv`): "shifted" must be
+the same function with the same parameters as "im2col", and both must equal a direct 2x2 VALID
+convolution (lax.conv_general_dilated as the independent reference)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mrbt_jax import ppo
+from mrbt_jax.networks import Conv2x2, MiniGridActorCritic, network_for
+from tests.training.test_network_dtype import _minigrid_obs
+
+
+def _primitive_count(fn, name, *args):
+    """How often primitive `name` occurs in fn's jaxpr, nested jaxprs (pjit, custom rules) included."""
+    def count(jaxpr):
+        n = 0
+        for eqn in jaxpr.eqns:
+            n += eqn.primitive.name == name
+            for v in eqn.params.values():
+                inner = getattr(v, "jaxpr", v)
+                if hasattr(inner, "eqns"):
+                    n += count(inner)
+        return n
+    return count(jax.make_jaxpr(fn)(*args).jaxpr)
+
+
+@pytest.mark.parametrize("form", ["im2col", "shifted"])
+def test_conv2x2_is_a_2x2_valid_convolution(form):
+    x = jax.random.normal(jax.random.key(0), (5, 7, 6, 3))
+    conv = Conv2x2(4, form=form)
+    params = conv.init(jax.random.key(1), x)
+    kernel = params["params"]["Dense_0"]["kernel"]  # rows: views (0,0), (0,1), (1,0), (1,1), channels within
+    bias = params["params"]["Dense_0"]["bias"]
+    hwio = kernel.reshape(2, 2, 3, 4)
+    want = jax.lax.conv_general_dilated(x, hwio, (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC")) + bias
+    got = conv.apply(params, x)
+    assert got.shape == (5, 6, 5, 4)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-5, atol=1e-5)
+
+
+def test_shifted_form_has_the_im2col_parameters_outputs_and_gradients():
+    obs = _minigrid_obs(b=32)
+    im2col, shifted = MiniGridActorCritic(7, conv="im2col"), MiniGridActorCritic(7, conv="shifted")
+    params = im2col.init(jax.random.key(0), obs)
+    p_shifted = shifted.init(jax.random.key(0), obs)
+    # same tree and the same initial values: checkpoints of one form load in the other
+    assert jax.tree_util.tree_structure(params) == jax.tree_util.tree_structure(p_shifted)
+    for a, b in zip(jax.tree_util.tree_leaves(params), jax.tree_util.tree_leaves(p_shifted)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+    def loss(net):
+        return lambda p: sum(jnp.sum(jnp.sin(o)) for o in net.apply(p, obs))
+
+    for a, b in zip(im2col.apply(params, obs), shifted.apply(params, obs)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-5, atol=1e-5)
+    g_a, g_b = jax.grad(loss(im2col))(params), jax.grad(loss(shifted))(params)
+    for a, b in zip(jax.tree_util.tree_leaves(g_a), jax.tree_util.tree_leaves(g_b)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-5)
+    # the point of the form: no patch tensor, so three concatenations fewer (one per conv layer)
+    n_a = _primitive_count(lambda p: im2col.apply(p, obs), "concatenate", params)
+    n_b = _primitive_count(lambda p: shifted.apply(p, obs), "concatenate", params)
+    assert n_a - n_b == 3
+
+
+def test_shifted_form_in_bfloat16_computes_in_bfloat16():
+    obs = _minigrid_obs(b=16)
+    net = MiniGridActorCritic(7, dtype=jnp.bfloat16, conv="shifted")
+    params = net.init(jax.random.key(0), obs)
+    assert {x.dtype for x in jax.tree_util.tree_leaves(params)} == {jnp.dtype("float32")}
+    jaxpr = jax.make_jaxpr(lambda p: net.apply(p, obs))(params).jaxpr
+    dots = {tuple(str(v.aval.dtype) for v in e.invars) for e in jaxpr.eqns if e.primitive.name == "dot_general"}
+    assert dots == {("bfloat16", "bfloat16")}
+
+
+def test_conv_is_validated_and_reaches_the_network():
+    with pytest.raises(ValueError, match="conv must be one of im2col, shifted"):
+        ppo.make_config("fast", conv="winograd")
+    with pytest.raises(ValueError, match="conv must be a string"):
+        ppo.make_config("fast", conv=2)
+    with pytest.raises(ValueError, match="conv 'fft'"):
+        network_for(_minigrid_obs(), 7, conv="fft")
+    assert network_for(_minigrid_obs(), 7, conv="shifted").conv == "shifted"
+    assert ppo.make_config("fast").conv == "im2col"
