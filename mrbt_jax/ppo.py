@@ -29,8 +29,14 @@ import optax
 from flax import struct
 
 from mrbt_jax.autoreset import AutoReset, batch_step_of
-from mrbt_jax.networks import (COMPUTE_DTYPES, CONV_FORMS, DEFAULT_MISSION_VOCAB, MISSION_ENCODINGS, network_for,
-                               policy_inputs)
+from mrbt_jax.networks import (
+    COMPUTE_DTYPES,
+    CONV_FORMS,
+    DEFAULT_MISSION_VOCAB,
+    MISSION_ENCODINGS,
+    network_for,
+    policy_inputs,
+)
 from mrbt_jax.sharding import data_size, env_constraint
 
 #: logit given to forbidden actions: finite, so 0 * log p stays 0 and gradients stay finite

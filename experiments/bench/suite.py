@@ -79,21 +79,18 @@ def parse_opts(argv):
     parse_choice("suite", opts["suite"], ("env", "train", "all"))
     parse_choice("order", opts["order"], ("asc", "desc"))
     parse_choice("device", opts["device"], ("cpu", "gpu"))
-    for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS)):
+    from mrbt_jax.networks import COMPUTE_DTYPES, CONV_FORMS
+
+    for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS), ("train_dtypes", COMPUTE_DTYPES),
+                        ("train_convs", CONV_FORMS)):
         bad = [x for x in _list(opts[name]) if x not in valid]
-        if bad:
+        if bad or not _list(opts[name]):  # an empty list would measure nothing
             raise UsageError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
-    for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "unroll", "repeats", "python_steps",
-              "z3_steps", "vector_steps", "train_updates", "train_trace"):
+    for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "unroll", "repeats",
+              "python_steps", "z3_steps", "vector_steps", "train_updates", "train_trace"):
         parse_int(k, opts[k], minimum=0 if k in ("min_log2", "train_trace") else 1)
     for k in ("log2s", "train_log2s"):
         parse_int_list(k, opts[k], minimum=0)
-    from mrbt_jax.networks import COMPUTE_DTYPES, CONV_FORMS
-
-    for key, valid in (("train_dtypes", COMPUTE_DTYPES), ("train_convs", CONV_FORMS)):
-        bad = [x for x in _list(opts[key]) if x not in valid]
-        if bad or not _list(opts[key]):
-            raise UsageError(f"{key}: unknown {bad}; valid: {', '.join(valid)}")
     for k in ("budget_s", "train_budget_s"):
         parse_float(k, opts[k])
     return opts
@@ -433,8 +430,8 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             success = int(metrics["successes"].sum())
             kernels = None
             if int(opts["train_trace"]):
-                kernels, rs = trace_train_call(compiled, rs, params, Path(opts["out"]) / f"trace-ppo-2e{log2}-{dtype}-{conv}",
-                                               updates)
+                trace_dir = Path(opts["out"]) / f"trace-ppo-2e{log2}-{dtype}-{conv}"
+                kernels, rs = trace_train_call(compiled, rs, params, trace_dir, updates)
             del rs
         except Exception as e:  # noqa: BLE001 - keep what was measured
             oom = _is_oom(e)
@@ -574,7 +571,8 @@ def render_markdown(result) -> str:
     tr = [r for r in rows if r["suite"] == "train"]
     if tr:
         md += ["## Full PPO training with MRBT", "",
-               "| task | envs | network dtype | conv | updates/call | env steps/s | compile (s) | run (s) | program MiB |",
+               "| task | envs | network dtype | conv | updates/call | env steps/s | compile (s) | run (s) "
+               "| program MiB |",
                "|---|---:|---|---|---:|---:|---:|---:|---:|"]
         for r in tr:
             # JSONs from before the options

@@ -29,6 +29,8 @@ def test_options_are_validated():
         bench.parse_opts(["max_log=3"])
     with pytest.raises(SystemExit, match="unknown"):
         bench.parse_opts(["workloads=ours,gymnax"])
+    with pytest.raises(SystemExit, match=r"workloads: unknown \[\]; valid: ours"):
+        bench.parse_opts(["workloads="])
     with pytest.raises(SystemExit, match="train_dtypes: unknown"):
         bench.parse_opts(["train_dtypes=float32,float16"])
     with pytest.raises(SystemExit, match=r"train_convs: unknown \['fft'\]; valid: im2col, shifted"):

@@ -53,9 +53,9 @@ def test_shifted_form_has_the_im2col_parameters_outputs_and_gradients():
     def loss(net):
         return lambda p: sum(jnp.sum(jnp.sin(o)) for o in net.apply(p, obs))
 
-    for a, b in zip(im2col.apply(params, obs), shifted.apply(params, obs)):
+    for a, b in zip(jax.jit(im2col.apply)(params, obs), jax.jit(shifted.apply)(params, obs)):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-5, atol=1e-5)
-    g_a, g_b = jax.grad(loss(im2col))(params), jax.grad(loss(shifted))(params)
+    g_a, g_b = jax.jit(jax.grad(loss(im2col)))(params), jax.jit(jax.grad(loss(shifted)))(params)
     for a, b in zip(jax.tree_util.tree_leaves(g_a), jax.tree_util.tree_leaves(g_b)):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-5)
     # the point of the form: no patch tensor, so three concatenations fewer (one per conv layer)
