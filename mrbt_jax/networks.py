@@ -113,8 +113,8 @@ class Conv2x2(nn.Module):
     matmuls: vmapping nn.Conv over per-seed parameters turns it into a grouped convolution, which
     XLA:CPU runs ~10x slower; a batched matmul stays fast on every backend. `form` "im2col"
     concatenates the views into one patch tensor and multiplies once; "shifted" multiplies each
-    view by its block of the same kernel and sums, so no patch tensor is written (the GPU profile
-    puts the im2col concatenations at 17 % of a PPO update, docs/performance.md)."""
+    view by its block of the same kernel and sums, so no patch tensor is written; it measured
+    slower than "im2col" on an H200 and on the CPU (docs/performance.md), so "im2col" is the default."""
 
     features: int
     dtype: jnp.dtype = jnp.float32

@@ -527,7 +527,7 @@ def render_markdown(result) -> str:
 
         md += ["", "Compile time (s) / steps per call T:", "", *head]
         md += [f"| {w} | " + " | ".join(compile_cell(cell.get((w, s))) for s in sizes) + " |" for w in workloads]
-        md += ["", "XLA program memory, arguments + outputs + temporaries (MiB):", "", *head]
+        md += ["", "XLA program memory, arguments + outputs + temporaries, donated buffers once (MiB):", "", *head]
 
         def prog(r):
             if r is None or r["status"] != "ok" or not r.get("program_bytes"):
