@@ -42,7 +42,10 @@ def make_base_env(cfg: dict):
             raise ConfigError(f"env_kwargs.{bad.group(1)}: env {cfg['env']} has no such option") from None
         raise ConfigError(f"env={cfg['env']}: {e.args[0] if e.args else e}") from None
     except (KeyError, ValueError) as e:  # unknown env, bad env_kwargs values
-        raise ConfigError(f"env={cfg['env']}: {e.args[0] if e.args else e}") from None
+        msg = str(e.args[0] if e.args else e)
+        if any(msg.startswith(f"{k}=") for k in cfg["env_kwargs"]):  # the env names the option: say where it came from
+            raise ConfigError(f"env_kwargs.{msg}") from None
+        raise ConfigError(f"env={cfg['env']}: {msg}") from None
 
 
 def run_spec_path(cfg: dict, task_space_name: str) -> Path:

@@ -38,6 +38,16 @@ def test_run_rejects_bad_values(tmp_path, argv, message):
     assert not any(tmp_path.iterdir())  # no run folder was started
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["env_kwargs.engine=warp"], "env_kwargs.engine='warp': expected one of auto, mjx, c"),
+    (["env_kwargs.goal_obs=yes"], "env_kwargs.goal_obs='yes'"),
+])
+def test_run_names_the_env_option_a_fetch_env_rejects(tmp_path, argv, message):
+    msg = _exit_message(run_cli.main, ["config=pickandplace", f"out={tmp_path}", "progress=false", *argv])
+    assert msg.startswith("error: ") and message in msg, msg
+    assert not any(tmp_path.iterdir())
+
+
 def test_run_rejects_a_malformed_spec_file(tmp_path):
     bad = tmp_path / "spec.yaml"
     bad.write_text("- just\n- a list\n")
