@@ -40,7 +40,7 @@ def test_run_rejects_bad_values(tmp_path, argv, message):
 
 @pytest.mark.parametrize("argv, message", [
     (["env_kwargs.engine=warp"], "env_kwargs.engine='warp': expected one of auto, mjx, c"),
-    (["env_kwargs.goal_obs=yes"], "env_kwargs.goal_obs='yes'"),
+    (["env_kwargs.goal_obs=2"], "env_kwargs.goal_obs=2: expected true or false"),
 ])
 def test_run_names_the_env_option_a_fetch_env_rejects(tmp_path, argv, message):
     msg = _exit_message(run_cli.main, ["config=pickandplace", f"out={tmp_path}", "progress=false", *argv])
