@@ -83,8 +83,10 @@ def parse_opts(argv):
 
     for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS), ("train_dtypes", COMPUTE_DTYPES),
                         ("train_convs", CONV_FORMS)):
+        if not _list(opts[name]):  # an empty list would measure nothing
+            raise UsageError(f"{name}: empty; valid: {', '.join(valid)}")
         bad = [x for x in _list(opts[name]) if x not in valid]
-        if bad or not _list(opts[name]):  # an empty list would measure nothing
+        if bad:
             raise UsageError(f"{name}: unknown {bad}; valid: {', '.join(valid)}")
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "unroll", "repeats",
               "python_steps", "z3_steps", "vector_steps", "train_updates", "train_trace"):

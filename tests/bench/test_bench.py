@@ -29,13 +29,13 @@ def test_options_are_validated():
         bench.parse_opts(["max_log=3"])
     with pytest.raises(SystemExit, match="unknown"):
         bench.parse_opts(["workloads=ours,gymnax"])
-    with pytest.raises(SystemExit, match=r"workloads: unknown \[\]; valid: ours"):
+    with pytest.raises(SystemExit, match=r"workloads: empty; valid: ours"):
         bench.parse_opts(["workloads="])
     with pytest.raises(SystemExit, match="train_dtypes: unknown"):
         bench.parse_opts(["train_dtypes=float32,float16"])
     with pytest.raises(SystemExit, match=r"train_convs: unknown \['fft'\]; valid: im2col, shifted"):
         bench.parse_opts(["train_convs=im2col,fft"])
-    with pytest.raises(SystemExit, match="train_convs: unknown"):
+    with pytest.raises(SystemExit, match="train_convs: empty; valid: im2col, shifted"):
         bench.parse_opts(["train_convs="])
     with pytest.raises(SystemExit, match="train_trace must be"):
         bench.parse_opts(["train_trace=yes"])
