@@ -106,6 +106,26 @@ class _ViewsDense(nn.Module):
         return out + bias
 
 
+class _DenseAsConv(nn.Module):
+    """nn.Dense(features)'s parameters over the concatenated 2x2 patch (rows: views (0,0), (0,1),
+    (1,0), (1,1), channels within), applied as one 2x2 VALID convolution: that row order is the
+    HWIO kernel flattened, so the kernel is a reshape and checkpoints load in every form."""
+
+    features: int
+    dtype: jnp.dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        lead, (h, w, c) = x.shape[:-3], x.shape[-3:]
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), (4 * c, self.features),
+                            jnp.float32).astype(self.dtype)
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
+        out = jax.lax.conv_general_dilated(x.astype(self.dtype).reshape(-1, h, w, c),
+                                           kernel.reshape(2, 2, c, self.features), (1, 1), "VALID",
+                                           dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        return out.reshape(*lead, h - 1, w - 1, self.features) + bias
+
+
 class Conv2x2(nn.Module):
     """A 2x2 VALID convolution as matmuls over the 4 shifted views of its input.
 
@@ -114,7 +134,9 @@ class Conv2x2(nn.Module):
     XLA:CPU runs ~10x slower; a batched matmul stays fast on every backend. `form` "im2col"
     concatenates the views into one patch tensor and multiplies once; "shifted" multiplies each
     view by its block of the same kernel and sums, so no patch tensor is written; it measured
-    slower than "im2col" on an H200 and on the CPU (docs/performance.md), so "im2col" is the default."""
+    slower than "im2col" on an H200 and on the CPU (docs/performance.md), so "im2col" is the default.
+    "direct" is one convolution op (cuDNN on a GPU), for a single network: vmapped over per-seed
+    parameters it becomes the grouped convolution named above."""
 
     features: int
     dtype: jnp.dtype = jnp.float32
@@ -122,6 +144,8 @@ class Conv2x2(nn.Module):
 
     @nn.compact
     def __call__(self, x):
+        if self.form == "direct":
+            return _DenseAsConv(self.features, self.dtype, name="Dense_0")(x)
         views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
         if self.form == "shifted":
             return _ViewsDense(self.features, self.dtype, name="Dense_0")(views)
@@ -181,7 +205,7 @@ COMPUTE_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
 #: mission encodings (`PPOConfig.mission_encoding`); "auto" is each network's default
 MISSION_ENCODINGS = ("auto", "onehot", "embedding")
 #: how the image network's 2x2 convolutions are computed (`PPOConfig.conv`, Conv2x2.form)
-CONV_FORMS = ("im2col", "shifted")
+CONV_FORMS = ("im2col", "shifted", "direct")
 
 
 def network_for(obs_example: Mapping[str, jax.Array], num_actions: int,

@@ -70,7 +70,8 @@ class PPOConfig:
     # observations such as Fetch, embedding for MiniGrid images, where the measured results use it)
     mission_encoding: str = "auto"
     # the image network's 2x2 convolutions: "im2col" (one matmul over concatenated patches) or
-    # "shifted" (a matmul per shifted view, summed; no patch tensor); same parameters, same function
+    # "shifted" (a matmul per shifted view, summed; no patch tensor) or "direct" (one convolution op,
+    # cuDNN on a GPU); same parameters, same function
     conv: str = "im2col"
 
     @property

@@ -1,6 +1,6 @@
-"""The image network's two forms of its 2x2 convolutions (`PPOConfig.conv`): "shifted" must be
-the same function with the same parameters as "im2col", and both must equal a direct 2x2 VALID
-convolution (lax.conv_general_dilated as the independent reference)."""
+"""The image network's forms of its 2x2 convolutions (`PPOConfig.conv`): "shifted" and "direct"
+must be the same function with the same parameters as "im2col", and each must equal a 2x2 VALID
+convolution computed here from its definition (a sum over the four kernel taps)."""
 
 import jax
 import jax.numpy as jnp
@@ -26,23 +26,27 @@ def _primitive_count(fn, name, *args):
     return count(jax.make_jaxpr(fn)(*args).jaxpr)
 
 
-@pytest.mark.parametrize("form", ["im2col", "shifted"])
+@pytest.mark.parametrize("form", ["im2col", "shifted", "direct"])
 def test_conv2x2_is_a_2x2_valid_convolution(form):
     x = jax.random.normal(jax.random.key(0), (5, 7, 6, 3))
     conv = Conv2x2(4, form=form)
     params = conv.init(jax.random.key(1), x)
     kernel = params["params"]["Dense_0"]["kernel"]  # rows: views (0,0), (0,1), (1,0), (1,1), channels within
     bias = params["params"]["Dense_0"]["bias"]
-    hwio = kernel.reshape(2, 2, 3, 4)
-    want = jax.lax.conv_general_dilated(x, hwio, (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC")) + bias
+    xs, k = np.asarray(x, np.float64), np.asarray(kernel, np.float64).reshape(2, 2, 3, 4)
+    want = sum(xs[:, dy:dy + 6, dx:dx + 5, :] @ k[dy, dx] for dy in (0, 1) for dx in (0, 1)) + np.asarray(bias)
     got = conv.apply(params, x)
     assert got.shape == (5, 6, 5, 4)
-    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(got), want, rtol=1e-5, atol=1e-5)
+    # leading batch dimensions (seeds x envs) pass through
+    got2 = conv.apply(params, x.reshape(1, 5, 7, 6, 3))
+    np.testing.assert_allclose(np.asarray(got2)[0], want, rtol=1e-5, atol=1e-5)
 
 
-def test_shifted_form_has_the_im2col_parameters_outputs_and_gradients():
+@pytest.mark.parametrize("form", ["shifted", "direct"])
+def test_each_form_has_the_im2col_parameters_outputs_and_gradients(form):
     obs = _minigrid_obs(b=32)
-    im2col, shifted = MiniGridActorCritic(7, conv="im2col"), MiniGridActorCritic(7, conv="shifted")
+    im2col, shifted = MiniGridActorCritic(7, conv="im2col"), MiniGridActorCritic(7, conv=form)
     params = im2col.init(jax.random.key(0), obs)
     p_shifted = shifted.init(jax.random.key(0), obs)
     # same tree and the same initial values: checkpoints of one form load in the other
@@ -58,24 +62,42 @@ def test_shifted_form_has_the_im2col_parameters_outputs_and_gradients():
     g_a, g_b = jax.jit(jax.grad(loss(im2col)))(params), jax.jit(jax.grad(loss(shifted)))(params)
     for a, b in zip(jax.tree_util.tree_leaves(g_a), jax.tree_util.tree_leaves(g_b)):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-5)
-    # the point of the form: no patch tensor, so three concatenations fewer (one per conv layer)
+    # the point of both forms: no patch tensor, so three concatenations fewer (one per conv layer)
     n_a = _primitive_count(lambda p: im2col.apply(p, obs), "concatenate", params)
     n_b = _primitive_count(lambda p: shifted.apply(p, obs), "concatenate", params)
     assert n_a - n_b == 3
+    n_conv = _primitive_count(lambda p: shifted.apply(p, obs), "conv_general_dilated", params)
+    assert n_conv == (3 if form == "direct" else 0)
 
 
-def test_shifted_form_in_bfloat16_computes_in_bfloat16():
+def test_direct_form_under_vmap_matches_im2col_per_seed():
+    """Per-seed parameters (the trainer vmaps runs): the batched kernel must still pair with its own
+    seed's inputs."""
+    obs = _minigrid_obs(b=8)
+    im2col, direct = MiniGridActorCritic(7, conv="im2col"), MiniGridActorCritic(7, conv="direct")
+    keys = jax.random.split(jax.random.key(3), 3)
+    params = jax.vmap(lambda k: im2col.init(k, obs))(keys)
+    obs3 = jax.tree_util.tree_map(lambda a: jnp.stack([a, a[::-1], jnp.roll(a, 1, axis=0)]), obs)
+    want = jax.jit(jax.vmap(im2col.apply))(params, obs3)
+    got = jax.jit(jax.vmap(direct.apply))(params, obs3)
+    for a, b in zip(want, got):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("form", ["shifted", "direct"])
+def test_each_form_in_bfloat16_computes_in_bfloat16(form):
     obs = _minigrid_obs(b=16)
-    net = MiniGridActorCritic(7, dtype=jnp.bfloat16, conv="shifted")
+    net = MiniGridActorCritic(7, dtype=jnp.bfloat16, conv=form)
     params = net.init(jax.random.key(0), obs)
     assert {x.dtype for x in jax.tree_util.tree_leaves(params)} == {jnp.dtype("float32")}
     jaxpr = jax.make_jaxpr(lambda p: net.apply(p, obs))(params).jaxpr
-    dots = {tuple(str(v.aval.dtype) for v in e.invars) for e in jaxpr.eqns if e.primitive.name == "dot_general"}
-    assert dots == {("bfloat16", "bfloat16")}
+    ops = {tuple(str(v.aval.dtype) for v in e.invars) for e in jaxpr.eqns
+           if e.primitive.name in ("dot_general", "conv_general_dilated")}
+    assert ops == {("bfloat16", "bfloat16")}
 
 
 def test_conv_is_validated_and_reaches_the_network():
-    with pytest.raises(ValueError, match="conv must be one of im2col, shifted"):
+    with pytest.raises(ValueError, match="conv must be one of im2col, shifted, direct"):
         ppo.make_config("fast", conv="winograd")
     with pytest.raises(ValueError, match="conv must be a string"):
         ppo.make_config("fast", conv=2)
