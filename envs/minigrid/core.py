@@ -13,6 +13,8 @@ Everything is branch-free (`jnp.where`) so it jit-compiles once and vmaps.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -54,6 +56,11 @@ class MiniGridState:
     step_count: jax.Array  # int32, steps taken in this episode
     task_vars: jax.Array   # int32[V], the task variables in the task space's declared order
     mission: jax.Array     # int32[L], mission word ids
+    # int32[K]: the row-major indices of the cells holding a key, door, box or goal, in no order,
+    # -1 in the unused entries. The labelling reads only these cells (O(K) instead of O(H*W) per
+    # step); the rules below keep it equal to `object_cells(grid, K)` (a cell changes only where
+    # an action or the stochastic drop writes it). A grid edited by hand needs `reindexed(state)`.
+    objects: jax.Array
 
 
 @struct.dataclass
@@ -73,6 +80,37 @@ class ActionOutcome:
     entered_lava: jax.Array    # bool
     toggled_door: jax.Array    # bool: toggle applied to a door
     door_state_after: jax.Array  # int32: the faced door's state after the action
+
+
+#: the cell types the labelling reports, hence the cells `MiniGridState.objects` indexes
+OBJECT_TYPES = (KEY, DOOR, BOX, GOAL)
+
+
+def is_object(cell_type):
+    return functools.reduce(jnp.logical_or, [cell_type == t for t in OBJECT_TYPES])
+
+
+def object_cells(grid, capacity: int):
+    """int32[capacity]: the row-major indices of `grid`'s object cells, then -1. A grid with more
+    objects than `capacity` loses the last ones: each env's `max_objects` bounds what its
+    generator places (tests/envs/minigrid/test_minigrid_objects.py), and objects are never created."""
+    flat = is_object(grid[..., TYPE].reshape(-1))
+    return jnp.nonzero(flat, size=capacity, fill_value=-1)[0].astype(jnp.int32)
+
+
+def reindexed(state: "MiniGridState") -> "MiniGridState":
+    """`state` with `objects` rebuilt from its grid (after editing the grid directly)."""
+    return state.replace(objects=object_cells(state.grid, state.objects.shape[0]))
+
+
+def _written(objects, index, cell_type):
+    """`objects` after cell `index` was overwritten by a cell of `cell_type`."""
+    cleared = jnp.where(objects == index, -1, objects)
+    # the cell left the grid or was rewritten in place: either way it now takes the first free
+    # entry iff it holds an object. One exists: an object appears only where one left (pickup then
+    # drop, a box replaced by its contents), so the count never exceeds the generator's.
+    free = jnp.argmax(cleared < 0)
+    return jnp.where(is_object(cell_type), cleared.at[free].set(index), cleared)
 
 
 def front_pos(agent_pos, agent_dir):
@@ -131,8 +169,10 @@ def apply_action(state: MiniGridState, action, boxes_pickable: bool) -> ActionOu
                                              jnp.where(opened_box, box_contents, c))))
     new_carrying = jnp.where(picked, c, jnp.where(dropped, empty, state.carrying))
     grid = grid.at[fy, fx].set(new_cell)
+    objects = _written(state.objects, fy * w + fx, new_cell[TYPE])
 
-    new_state = state.replace(grid=grid, agent_pos=new_pos, agent_dir=new_dir, carrying=new_carrying)
+    new_state = state.replace(grid=grid, agent_pos=new_pos, agent_dir=new_dir, carrying=new_carrying,
+                              objects=objects)
     return ActionOutcome(
         state=new_state, front_cell=c, front_pos=fwd,
         reached_goal=is_forward & (ctype == GOAL),
@@ -161,5 +201,6 @@ def stochastic_drop(state: MiniGridState, action, draw, drop_prob) -> tuple[Mini
     x, y = nx[first], ny[first]
     new_cell = jnp.where(dropped, state.carrying, grid[y, x])
     grid = grid.at[y, x].set(new_cell)
+    objects = _written(state.objects, y * w + x, new_cell[TYPE])
     carrying = jnp.where(dropped, jnp.asarray(EMPTY_CELL), state.carrying)
-    return state.replace(grid=grid, carrying=carrying), dropped
+    return state.replace(grid=grid, carrying=carrying, objects=objects), dropped

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.minigrid.constants import DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, WALL_CELL, YELLOW, cell
-from envs.minigrid.core import MiniGridState
+from envs.minigrid.core import MiniGridState, object_cells
 from envs.minigrid.env import MiniGridEnv
 from envs.minigrid.sampling import set_cell, walled_grid
 from envs.minigrid.schema import ACTIONS, AT_GOAL, DOORKEY, minigrid_schema
@@ -41,6 +41,8 @@ def doorkey_task_space(size: int) -> TaskSpace:
 
 
 class DoorKey(MiniGridEnv):
+    max_objects = 3  # the door, the key, the goal
+
     def __init__(self, *, size: int = 16, stochastic: bool = False, max_steps: int | None = None):
         if not isinstance(size, int) or not 5 <= size <= 16:
             raise ValueError(f"DoorKey size must be an int in 5..16, got {size!r}")
@@ -73,4 +75,5 @@ class DoorKey(MiniGridEnv):
         return MiniGridState(grid=grid, agent_pos=agent_pos.astype(jnp.int32),
                              agent_dir=agent_dir.astype(jnp.int32), carrying=jnp.asarray(EMPTY_CELL),
                              step_count=jnp.int32(0), task_vars=task_vars,
-                             mission=self.codec.encode_vars(task_vars))
+                             mission=self.codec.encode_vars(task_vars),
+                             objects=object_cells(grid, self.max_objects))

@@ -22,7 +22,7 @@ from envs.minigrid.constants import (
     WALL_CELL,
     cell,
 )
-from envs.minigrid.core import MiniGridState
+from envs.minigrid.core import MiniGridState, object_cells
 from envs.minigrid.dronesupplier_layout import load_layout
 from envs.minigrid.env import MiniGridEnv
 from envs.minigrid.sampling import free_cells, sample_cell, walled_grid
@@ -32,6 +32,7 @@ from envs.minigrid.schema import DRONESUPPLIER
 class DroneSupplier(MiniGridEnv):
     task_space = DRONESUPPLIER
     boxes_pickable = False
+    max_objects = 12  # six doors, six boxes (a toggled box becomes its key), no goal
     success_rule = "mission_door"
 
     def __init__(self, *, stochastic: bool = False, max_steps: int | None = None):
@@ -70,4 +71,5 @@ class DroneSupplier(MiniGridEnv):
         task_vars = jnp.stack([jnp.asarray(self._box_colors)[region], colors[region], colors[region]]).astype(jnp.int32)
         return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=jnp.int32(lay.agent_dir),
                              carrying=jnp.asarray(EMPTY_CELL), step_count=jnp.int32(0), task_vars=task_vars,
-                             mission=self.codec.encode_vars(task_vars))
+                             mission=self.codec.encode_vars(task_vars),
+                             objects=object_cells(grid, self.max_objects))

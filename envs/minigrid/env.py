@@ -30,6 +30,9 @@ class MiniGridEnv:
     height: int
     max_steps: int
     boxes_pickable: bool = True
+    #: the most object cells (keys, doors, boxes, goals) a generated grid holds: the length of
+    #: MiniGridState.objects
+    max_objects: int
     #: "goal": success = stepping onto the goal; "mission_door": success = a toggle that leaves the
     #: door of colour task.door_color open
     success_rule: str = "goal"
@@ -89,8 +92,10 @@ class MiniGridEnv:
             return grid[state.agent_pos[1], state.agent_pos[0], TYPE] == GOAL
         door_color = state.task_vars[self._door_var]
         h, w = grid.shape[:2]
-        is_door = (grid[..., TYPE] == DOOR) & (grid[..., COLOR] == door_color)
-        first = jnp.min(jnp.where(is_door.reshape(-1), jnp.arange(h * w), h * w))
+        cells = state.objects
+        at = grid.reshape(h * w, -1)[jnp.maximum(cells, 0)]
+        is_door = (cells >= 0) & (at[:, TYPE] == DOOR) & (at[:, COLOR] == door_color)
+        first = jnp.min(jnp.where(is_door, cells, h * w), initial=h * w)
         first_c = jnp.minimum(first, h * w - 1)
         open_ = grid.reshape(h * w, -1)[first_c, STATE] == OPEN
         return (first < h * w) & open_ & (first_c != state.agent_pos[1] * w + state.agent_pos[0])

@@ -10,8 +10,8 @@ import gymnasium as gym
 import jax.numpy as jnp
 import numpy as np
 
-from envs.minigrid.constants import CHANNELS, EMPTY, EMPTY_CELL, TOGGLE
-from envs.minigrid.core import MiniGridState
+from envs.minigrid.constants import CHANNELS, EMPTY, EMPTY_CELL, TOGGLE, TYPE
+from envs.minigrid.core import OBJECT_TYPES, MiniGridState
 from envs.minigrid.env import DROP_PROB, MiniGridEnv
 
 
@@ -45,15 +45,31 @@ def state_from_farama(env: MiniGridEnv, farama_env) -> MiniGridState:
     if (u.width, u.height) != (env.width, env.height):
         raise ValueError(f"grid size {u.width}x{u.height} does not match {env!r} ({env.width}x{env.height})")
     task_vars = env.codec.parse_vars(u.mission)
+    grid = encode_grid(u.grid)
     return MiniGridState(
-        grid=jnp.asarray(encode_grid(u.grid)),
+        grid=jnp.asarray(grid),
         agent_pos=jnp.asarray(np.asarray(u.agent_pos), jnp.int32),
         agent_dir=jnp.int32(u.agent_dir),
         carrying=jnp.asarray(encode_object(u.carrying)),
         step_count=jnp.int32(u.step_count),
         task_vars=jnp.asarray(task_vars),
         mission=env.codec.encode_vars(jnp.asarray(task_vars)),
+        objects=jnp.asarray(object_cells_of(grid, encode_object(u.carrying), env.max_objects, grow=True)),
     )
+
+
+def object_cells_of(grid: np.ndarray, carrying: np.ndarray, capacity: int, grow: bool = False) -> np.ndarray:
+    """`core.object_cells` on the host. A state with more objects (the carried one included: it can
+    be dropped) than `capacity` is refused, or with `grow` gets a longer index (states of grids an
+    env's generator never makes, such as the tests' cluttered ones; the rules work at any length)."""
+    cells = np.flatnonzero(np.isin(grid[..., TYPE].reshape(-1), OBJECT_TYPES)).astype(np.int32)
+    held = int(np.isin(carrying[TYPE], OBJECT_TYPES))
+    if grow:
+        capacity = max(capacity, len(cells) + held)
+    if len(cells) + held > capacity:
+        raise ValueError(f"the grid holds {len(cells)} keys/doors/boxes/goals and {held} carried, more than the "
+                         f"env's max_objects={capacity}")
+    return np.concatenate([cells, np.full(capacity - len(cells), -1, np.int32)])
 
 
 class StochasticKeyDrop(gym.Wrapper):

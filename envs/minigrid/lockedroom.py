@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import CLOSED, COLOR, DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, STATE, TYPE, WALL_CELL
-from envs.minigrid.core import MiniGridState
+from envs.minigrid.core import MiniGridState, object_cells
 from envs.minigrid.env import MiniGridEnv
 from envs.minigrid.sampling import set_cell
 from envs.minigrid.schema import LOCKEDROOM
@@ -44,6 +44,7 @@ def room_layout(size: int = SIZE):
 
 class LockedRoom(MiniGridEnv):
     task_space = LOCKEDROOM
+    max_objects = 8  # six doors, the key, the goal
     width = height = SIZE
     max_steps = 10 * SIZE  # minigrid's default, the paper's 190
 
@@ -88,4 +89,5 @@ class LockedRoom(MiniGridEnv):
         agent_dir = jax.random.randint(k_dir, (), 0, 4).astype(jnp.int32)
         task_vars = jnp.stack([colors[locked], colors[key_room], colors[locked]]).astype(jnp.int32)
         return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=agent_dir, carrying=jnp.asarray(EMPTY_CELL),
-                             step_count=jnp.int32(0), task_vars=task_vars, mission=self.codec.encode_vars(task_vars))
+                             step_count=jnp.int32(0), task_vars=task_vars, mission=self.codec.encode_vars(task_vars),
+                             objects=object_cells(grid, self.max_objects))

@@ -5,10 +5,12 @@ an occluded one: the paper's occlusion is the agent standing on the object's cel
 the goal), which hides it from the egocentric view. If several objects of one type and colour
 exist, the first in row-major order is reported.
 
-One pass over the grid: every visible key/door/box cell gets a slot id (type, colour), visible
-goal cells one more slot, and a segment-min (a scatter) finds the first cell of each slot. A dense
-masked min with the same result (`first_cells_dense`) is kept for measurement: it was slower on
-both machines (CPU 3x; H200 2.5x: 6.68 against 2.63 ns per env-step at 2^16, docs/performance.md).
+The object cells (`MiniGridState.objects`, K of them) are all that is read: every visible one gets
+a slot id (type, colour; the goal one more slot) and the first cell of each slot is a masked min
+over [slots, K]. `predicates_by_scan` computes the same from the whole grid (every cell gets a
+slot, a segment-min finds the first of each: a scatter over H*W cells), the reference the object
+index is tested against and the form measured before it (docs/performance.md); its dense
+alternative `first_cells_dense` measured slower than the scatter on both machines.
 """
 
 from __future__ import annotations
@@ -17,11 +19,12 @@ import jax
 import jax.numpy as jnp
 
 from envs.minigrid.constants import BOX, COLOR, CONTENT_TYPE, DOOR, EMPTY, GOAL, KEY, STATE, TYPE
-from envs.minigrid.core import MiniGridState, front_pos
+from envs.minigrid.core import OBJECT_TYPES, MiniGridState, front_pos
 from envs.minigrid.schema import COLORS
 
 _NC = len(COLORS)
 _TRACKED = (KEY, DOOR, BOX)  # slot block k holds type _TRACKED[k]
+assert set(OBJECT_TYPES) == {*_TRACKED, GOAL}  # the object index holds exactly the labelled cells
 _NSLOTS = len(_TRACKED) * _NC
 _GOAL_SLOT = _NSLOTS  # the goal's slot, after the tracked objects'
 _NUM_SLOTS = _NSLOTS + 1
@@ -57,8 +60,27 @@ def first_cells_dense(slot):
     return jnp.min(jnp.where(hit, jnp.arange(n, dtype=jnp.int32)[None, :], n), axis=1)
 
 
-def predicates(state: MiniGridState, first_cells_fn=first_cells_segment) -> dict:
-    """`first_cells_fn` is swappable for benchmarks and tests of the two searches."""
+def first_cells_of_objects(state: MiniGridState) -> jax.Array:
+    """`first_cells_segment` of the grid's slots, read from the object cells only."""
+    grid = state.grid
+    h, w = grid.shape[:2]
+    n = h * w
+    cells = state.objects
+    at = grid.reshape(n, -1)[jnp.maximum(cells, 0)]
+    agent_idx = state.agent_pos[1] * w + state.agent_pos[0]
+    slot = cell_slots(at[:, TYPE].astype(jnp.int32), at[:, COLOR].astype(jnp.int32),
+                      (cells >= 0) & (cells != agent_idx))  # the agent's cell is occluded
+    hit = slot[None, :] == jnp.arange(_NUM_SLOTS, dtype=jnp.int32)[:, None]
+    return jnp.min(jnp.where(hit, cells[None, :], n), axis=1, initial=n)
+
+
+def predicates(state: MiniGridState) -> dict:
+    return _labels(state, first_cells_of_objects(state))
+
+
+def predicates_by_scan(state: MiniGridState, first_cells_fn=first_cells_segment) -> dict:
+    """`predicates` from a pass over every cell (`objects` unused); `first_cells_fn` is swappable
+    for benchmarks and tests of the two searches."""
     grid = state.grid
     h, w = grid.shape[:2]
     n = h * w
@@ -66,7 +88,15 @@ def predicates(state: MiniGridState, first_cells_fn=first_cells_segment) -> dict
     types, colors = flat[:, TYPE].astype(jnp.int32), flat[:, COLOR].astype(jnp.int32)
     agent_idx = state.agent_pos[1] * w + state.agent_pos[0]
     visible = jnp.arange(n, dtype=jnp.int32) != agent_idx  # the agent's cell is occluded
-    first_all = first_cells_fn(cell_slots(types, colors, visible))
+    return _labels(state, first_cells_fn(cell_slots(types, colors, visible)))
+
+
+def _labels(state: MiniGridState, first_all) -> dict:
+    """The schema's predicates from the first cell of each slot (H*W where a slot has none)."""
+    grid = state.grid
+    h, w = grid.shape[:2]
+    n = h * w
+    flat = grid.reshape(n, -1)
     found_all = first_all < n
     first_all = jnp.where(found_all, first_all, 0)
     pos_all = jnp.where(found_all[:, None], jnp.stack([first_all % w, first_all // w], axis=-1), -1)

@@ -11,8 +11,9 @@ Each part is a jitted `lax.scan` of `steps` steps over 2^log2 envs (random actio
 - `observe`: the egocentric view only (the agent turns each step so the view changes);
   `observe_bits`: the same view with `visibility_bitwise` (shifts instead of the row table);
   `observe_fused`: the same view without the occlusion's fusion barriers (`materialise=False`);
-- `success`: `fast_success` only; `predicates`: the labeling function only (its first-cell
-  search is the segment-min), `predicates_dense`: the same with the dense search;
+- `success`: `fast_success` only; `predicates`: the labeling function only (it reads the object
+  cells), `predicates_scan`: the same from every cell with the segment-min search,
+  `predicates_dense`: from every cell with the dense search;
 - `reset`: a fresh `env.reset` for every env on every step (the auto-reset's worst case);
 - `raw`: `vmap(env.step)` without reset; `autoreset`: `AutoReset.batch_step` (the bench's `ours`);
 - `mrbt`: the same with `MRBTWrapper(..., "mrbt")` (the bench's `ours+mrbt`).
@@ -42,12 +43,12 @@ import envs
 from envs.minigrid.constants import VIEW_SIZE
 from envs.minigrid.core import apply_action, stochastic_drop
 from envs.minigrid.observation import observe, visibility
-from envs.minigrid.predicates import first_cells_dense, first_cells_segment, predicates
+from envs.minigrid.predicates import first_cells_dense, first_cells_segment, predicates, predicates_by_scan
 from experiments.bench.env import device_description, spread_step_counts
 from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_int, parse_list, run
 
 PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "observe_fused", "success", "predicates",
-         "predicates_dense", "reset", "raw", "autoreset", "mrbt")
+         "predicates_scan", "predicates_dense", "reset", "raw", "autoreset", "mrbt")
 
 
 def visibility_bitwise(see_through):
@@ -128,8 +129,11 @@ def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
         elif part.startswith("predicates"):
             states = states.replace(agent_dir=(states.agent_dir + 1) % 4,
                                     agent_pos=states.agent_pos.at[:, 0].set(1 + (states.agent_pos[:, 0] % 3)))
-            search = first_cells_dense if part == "predicates_dense" else first_cells_segment
-            acc = _leaf_sum(jax.vmap(lambda st: predicates(st, search))(states))
+            if part == "predicates":
+                acc = _leaf_sum(jax.vmap(predicates)(states))
+            else:
+                search = first_cells_dense if part == "predicates_dense" else first_cells_segment
+                acc = _leaf_sum(jax.vmap(lambda st: predicates_by_scan(st, search))(states))
         elif part == "reset":
             obs, states = jax.vmap(env.reset, in_axes=(0, None))(keys, params)
         else:

@@ -10,9 +10,9 @@ import pytest
 import z3
 
 import envs
-from envs.minigrid.constants import BOX, COLOR, CONTENT_TYPE, DOOR, EMPTY, GOAL, KEY, STATE, TYPE
+from envs.minigrid.constants import BOX, COLOR, CONTENT_TYPE, DOOR, EMPTY, EMPTY_CELL, GOAL, KEY, STATE, TYPE
 from envs.minigrid.core import MiniGridState
-from envs.minigrid.farama import encode_grid
+from envs.minigrid.farama import encode_grid, object_cells_of
 from envs.minigrid.schema import COLORS, DOOR_STATES
 from tests.verify import farama_ref as fr
 from tests.verify.test_model_parity import WITNESS_QUERIES
@@ -136,7 +136,8 @@ def test_z3_witnesses_replay_in_jax(name):
     task_vars = jnp.asarray([COLORS.index(traj["task"][v]) for v in env.task_space.task_vars], jnp.int32)
     st = MiniGridState(grid=jnp.asarray(encode_grid(u.grid)), agent_pos=jnp.asarray(u.agent_pos, jnp.int32),
                        agent_dir=jnp.int32(u.agent_dir), carrying=jnp.zeros(5, jnp.uint8).at[TYPE].set(EMPTY),
-                       step_count=jnp.int32(0), task_vars=task_vars, mission=env.codec.encode_vars(task_vars))
+                       step_count=jnp.int32(0), task_vars=task_vars, mission=env.codec.encode_vars(task_vars),
+                       objects=jnp.asarray(object_cells_of(encode_grid(u.grid), EMPTY_CELL, env.max_objects)))
     step = jax.jit(env.step)
     for t, row in enumerate(traj["steps"]):
         assert as_lists(env.predicates(st)) == row["predicates"], f"{name} step {t}"

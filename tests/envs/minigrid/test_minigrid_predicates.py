@@ -15,7 +15,13 @@ from envs.minigrid.dronesupplier import DroneSupplier
 from envs.minigrid.farama import encode_grid, encode_object, state_from_farama
 from envs.minigrid.farama_dronesupplier import DroneSupplierEnv
 from envs.minigrid.lockedroom import LockedRoom
-from envs.minigrid.predicates import _NO_SLOT, _NUM_SLOTS, first_cells_dense, first_cells_segment, predicates
+from envs.minigrid.predicates import (
+    _NO_SLOT,
+    _NUM_SLOTS,
+    first_cells_dense,
+    first_cells_segment,
+    predicates_by_scan,
+)
 
 
 def farama_predicates(u):
@@ -60,8 +66,8 @@ CASES = {
 }
 
 
-# the segment-min search is the default (env.predicates); the dense one its scatter-free alternative
-SEARCHES = {"segment": None, "dense": first_cells_dense}
+# env.predicates reads the object index; the grid scans (segment-min, dense) are its alternatives
+SEARCHES = {"objects": None, "segment": first_cells_segment, "dense": first_cells_dense}
 
 
 @pytest.mark.parametrize("search", list(SEARCHES))
@@ -87,7 +93,7 @@ def test_predicates_match_farama_objects_along_episodes(name, search):
             if term or trunc:
                 break
     batch = jax.tree.map(lambda *xs: jnp.stack(xs), *states)
-    fn = env.predicates if SEARCHES[search] is None else (lambda st: predicates(st, SEARCHES[search]))
+    fn = env.predicates if SEARCHES[search] is None else (lambda st: predicates_by_scan(st, SEARCHES[search]))
     got = jax.tree.map(np.asarray, jax.jit(jax.vmap(fn))(batch))
     schema = env.task_space.schema
     assert set(got) == {p.name for p in schema.predicates}

@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import EMPTY, KEY, LEFT, TOGGLE, TYPE, YELLOW, cell
+from envs.minigrid.core import reindexed
 from envs.minigrid.doorkey import DoorKey
 from envs.minigrid.env import DROP_PROB
 
@@ -64,7 +65,7 @@ def test_drop_goes_to_first_free_neighbour_east_south_west_north():
         g = grid.copy()
         for x, y in blocked:
             g[y, x] = wall
-        s = st.replace(grid=jnp.asarray(g))
+        s = reindexed(st.replace(grid=jnp.asarray(g)))
         _, new, _, _, _, info = step(s, LEFT, env.default_params, 0.01)
         if expect is None:
             assert not bool(info["key_dropped"]) and int(new.carrying[TYPE]) == KEY
