@@ -135,8 +135,8 @@ class Conv2x2(nn.Module):
     concatenates the views into one patch tensor and multiplies once; "shifted" multiplies each
     view by its block of the same kernel and sums, so no patch tensor is written; it measured
     slower than "im2col" on an H200 and on the CPU (docs/performance.md), so "im2col" is the default.
-    "direct" is one convolution op (cuDNN on a GPU), for a single network: vmapped over per-seed
-    parameters it becomes the grouped convolution named above."""
+    "direct" is one convolution op (cuDNN on a GPU), for GPUs: 1.05x im2col on an H100, 39x slower
+    on XLA:CPU, and vmapped over per-seed parameters it becomes the grouped convolution above."""
 
     features: int
     dtype: jnp.dtype = jnp.float32
