@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import CHANNELS, EMPTY, EMPTY_CELL, TOGGLE, TYPE
-from envs.minigrid.core import OBJECT_TYPES, MiniGridState
+from envs.minigrid.core import OBJECT_TYPES, MiniGridState, object_cells
 from envs.minigrid.env import DROP_PROB, MiniGridEnv
 
 
@@ -69,7 +69,7 @@ def object_cells_of(grid: np.ndarray, carrying: np.ndarray, capacity: int, grow:
     if len(cells) + held > capacity:
         raise ValueError(f"the grid holds {len(cells)} keys/doors/boxes/goals and {held} carried, more than the "
                          f"env's max_objects={capacity}")
-    return np.concatenate([cells, np.full(capacity - len(cells), -1, np.int32)])
+    return np.asarray(object_cells(jnp.asarray(grid), capacity))
 
 
 class StochasticKeyDrop(gym.Wrapper):
