@@ -126,26 +126,32 @@ class AutoReset:
         """obs/states with env i replaced by env.reset(k_reset[i]) wherever done[i], computing only
         ceil(sum(done) / chunk) chunks of resets."""
         n = done.shape[0]
-        chunk = self.chunk_size(n)
-        num_chunks = -(-n // chunk)
-        # indices of the finished envs in ascending order, padded with n (dropped by the scatter)
-        order = jnp.nonzero(done, size=num_chunks * chunk, fill_value=n)[0].astype(jnp.int32)
-        count = jnp.sum(done, dtype=jnp.int32)
 
-        def more(carry):
-            return carry[0] * chunk < count
-
-        def reset_chunk(carry):
-            i, obs, states = carry
-            idx = jax.lax.dynamic_slice_in_dim(order, i * chunk, chunk)
+        def reset_chunk(idx, carry):
+            obs, states = carry
             obs_new, states_new = jax.vmap(self.env.reset, in_axes=(0, None))(
                 k_reset[jnp.minimum(idx, n - 1)], params)
             put = lambda full, part: full.at[idx].set(part, mode="drop")
-            return (i + 1, jax.tree_util.tree_map(put, obs, obs_new),
-                    jax.tree_util.tree_map(put, states, states_new))
+            return jax.tree_util.tree_map(put, obs, obs_new), jax.tree_util.tree_map(put, states, states_new)
 
-        _, obs, states = jax.lax.while_loop(more, reset_chunk, (jnp.int32(0), obs, states))
-        return obs, states
+        return over_chunks_of(done, self.chunk_size(n), reset_chunk, (obs, states))
+
+
+def over_chunks_of(mask, chunk: int, body, carry):
+    """`carry = body(idx, carry)` over the indices where the bool[n] `mask` is true, in ascending
+    order, `chunk` (static) at a time: ceil(sum(mask) / chunk) passes of a `lax.while_loop`, none
+    when no entry is true. `idx` is int32[chunk], padded past the last true index with n: write with
+    `.at[idx].set(..., mode="drop")`, read with `x[jnp.minimum(idx, n - 1)]`."""
+    n = mask.shape[0]
+    num_chunks = -(-n // chunk)
+    order = jnp.nonzero(mask, size=num_chunks * chunk, fill_value=n)[0].astype(jnp.int32)
+    count = jnp.sum(mask, dtype=jnp.int32)
+
+    def one_chunk(state):
+        i, carry = state
+        return i + 1, body(jax.lax.dynamic_slice_in_dim(order, i * chunk, chunk), carry)
+
+    return jax.lax.while_loop(lambda state: state[0] * chunk < count, one_chunk, (jnp.int32(0), carry))[1]
 
 
 def batch_step_of(env):

@@ -11,7 +11,7 @@ the same network serves masked and unmasked ablations.
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Callable, Mapping
 
 import flax.linen as nn
 import jax
@@ -49,19 +49,62 @@ def orthogonal(scale: float):
     return init
 
 
+class _DenseParams(nn.Module):
+    """nn.Dense's parameters (same names, shapes, initialisers and init draws), returned instead of
+    applied, so that a caller can multiply by several layers' kernels at once."""
+
+    features: int
+    kernel_init: Callable
+
+    @nn.compact
+    def __call__(self, in_features: int):
+        return (self.param("kernel", self.kernel_init, (in_features, self.features), jnp.float32),
+                self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32))
+
+
+def _affine(x, kernel, bias, dtype):
+    """nn.Dense's computation: inputs, kernel and bias in `dtype`, x @ kernel + bias."""
+    return jnp.matmul(x.astype(dtype), kernel.astype(dtype)) + bias.astype(dtype)
+
+
 class _Head(nn.Module):
-    """Two hidden layers then a linear output, orthogonal init as in common PPO practice."""
+    """Two tanh hidden layers then a linear output, orthogonal init as in common PPO practice.
+    Parameters: Dense_0, Dense_1, Dense_2, as nn.Dense layers would name them. `first_layer` gives
+    the first layer's parameters and `rest` runs the head from that layer's pre-activation, so that
+    `_actor_critic_heads` can multiply the actor's and critic's first layers in one matmul."""
 
     hidden: int
     out: int
     out_scale: float
     dtype: jnp.dtype = jnp.float32
 
-    @nn.compact
+    def setup(self):
+        self.Dense_0 = _DenseParams(self.hidden, orthogonal(np.sqrt(2)))
+        self.Dense_1 = _DenseParams(self.hidden, orthogonal(np.sqrt(2)))
+        self.Dense_2 = _DenseParams(self.out, orthogonal(self.out_scale))
+
+    def first_layer(self, in_features: int):
+        return self.Dense_0(in_features)
+
+    def rest(self, pre_activation):
+        x = nn.tanh(pre_activation)
+        x = nn.tanh(_affine(x, *self.Dense_1(self.hidden), self.dtype))
+        return _affine(x, *self.Dense_2(self.hidden), self.dtype).astype(jnp.float32)
+
     def __call__(self, x):
-        for _ in range(2):
-            x = nn.tanh(nn.Dense(self.hidden, kernel_init=orthogonal(np.sqrt(2)), dtype=self.dtype)(x))
-        return nn.Dense(self.out, kernel_init=orthogonal(self.out_scale), dtype=self.dtype)(x).astype(jnp.float32)
+        return self.rest(_affine(x, *self.first_layer(x.shape[-1]), self.dtype))
+
+
+def _actor_critic_heads(h, hidden: int, num_actions: int, dtype):
+    """(logits, value) of the actor and critic heads over the shared features h. Both heads'
+    first layers read h, so they run as one matmul with the two kernels side by side (the
+    parameters stay the two heads' own): one GEMM and one backward pass instead of two over the
+    widest layer of the heads (docs/performance.md, "PPO with the MRBT")."""
+    actor = _Head(hidden, num_actions, 0.01, dtype, name="actor")
+    critic = _Head(hidden, 1, 1.0, dtype, name="critic")
+    (ka, ba), (kc, bc) = actor.first_layer(h.shape[-1]), critic.first_layer(h.shape[-1])
+    pre = _affine(h, jnp.concatenate([ka, kc], axis=1), jnp.concatenate([ba, bc]), dtype)
+    return actor.rest(pre[..., :hidden]), critic.rest(pre[..., hidden:])[..., 0]
 
 
 class _MissionEmbedding(nn.Module):
@@ -174,10 +217,7 @@ class MiniGridActorCritic(nn.Module):
             feats.append(_mission_features(obs["mission"], self.mission_vocab, self.mission_encoding, self.dtype))
         if "direction" in obs:
             feats.append(jax.nn.one_hot(obs["direction"], 4, dtype=self.dtype))
-        h = jnp.concatenate(feats, axis=-1)
-        logits = _Head(self.hidden, self.num_actions, 0.01, self.dtype, name="actor")(h)
-        value = _Head(self.hidden, 1, 1.0, self.dtype, name="critic")(h)[..., 0]
-        return logits, value
+        return _actor_critic_heads(jnp.concatenate(feats, axis=-1), self.hidden, self.num_actions, self.dtype)
 
 
 class MLPActorCritic(nn.Module):
@@ -194,10 +234,7 @@ class MLPActorCritic(nn.Module):
         feats = [obs["state"].astype(self.dtype)]
         if "mission" in obs:
             feats.append(_mission_features(obs["mission"], self.mission_vocab, self.mission_encoding, self.dtype))
-        h = jnp.concatenate(feats, axis=-1)
-        logits = _Head(self.hidden, self.num_actions, 0.01, self.dtype, name="actor")(h)
-        value = _Head(self.hidden, 1, 1.0, self.dtype, name="critic")(h)[..., 0]
-        return logits, value
+        return _actor_critic_heads(jnp.concatenate(feats, axis=-1), self.hidden, self.num_actions, self.dtype)
 
 
 #: computation dtypes a network may run in (`PPOConfig.compute_dtype`)

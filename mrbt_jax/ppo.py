@@ -3,6 +3,7 @@
     trainer = make_trainer(config, env)           # env: AutoReset-wrapped, obs may carry "action_mask"
     state = trainer.init(key, env_params)        # RunnerState (a pytree: params, optimiser, envs, key)
     state, metrics = trainer.run(state, env_params, num_updates)   # nested lax.scans, pure
+    state, traj = trainer.rollout(state, env_params)   # one rollout: Transition of [num_steps, num_envs]
     train = make_train(config, env)              # key -> (state, metrics): init + run of the budget
     jax.jit(jax.vmap(train))(keys)               # vmapped over seeds
 
@@ -11,7 +12,8 @@ Design points (each guarded by a test in tests/training):
   log-probabilities in the update; entropy is computed over the allowed actions only. Masking only
   at sampling makes the first update's importance ratio differ from 1 for every masked state.
 - GAE bootstraps through truncation (time limit) with V(final observation) but not through
-  termination; AutoReset reports the final observation in info["final_obs"].
+  termination; AutoReset reports the final observation in info["final_obs"], and the network
+  evaluates it for the truncated envs only (`truncation_values`).
 - Success rate per window of `config.window` env steps = successes / episodes ended in it.
 - A run split into several `run` calls (checkpoint, resume) gives bit-identical results to one
   call: all randomness comes from the key carried in the RunnerState.
@@ -28,7 +30,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from mrbt_jax.autoreset import AutoReset, batch_step_of
+from mrbt_jax.autoreset import AutoReset, batch_step_of, over_chunks_of
 from mrbt_jax.networks import (
     COMPUTE_DTYPES,
     CONV_FORMS,
@@ -41,6 +43,9 @@ from mrbt_jax.sharding import data_size, env_constraint
 
 #: logit given to forbidden actions: finite, so 0 * log p stays 0 and gradients stay finite
 MASKED_LOGIT = -1e9
+#: the rollout evaluates the final observations of time-limit-truncated envs num_envs / this many
+#: at a time: one pass on a step unless more envs than that hit the time limit in it
+BOOTSTRAP_CHUNK_DIVISOR = 64
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,6 +237,19 @@ class Transition(NamedTuple):
     ep_length: jax.Array
 
 
+def truncation_values(value_fn, final_obs, truncated: jax.Array, chunk: int) -> jax.Array:
+    """float32[n]: value_fn(final_obs[i]) where truncated[i], 0 elsewhere. value_fn maps a batch of
+    observations to their values; it runs on the truncated envs' observations only, `chunk` rows a
+    pass (mrbt_jax.autoreset.over_chunks_of), not on the whole batch."""
+    n = truncated.shape[0]
+
+    def evaluate(idx, values):
+        rows = jax.tree_util.tree_map(lambda x: x[jnp.minimum(idx, n - 1)], final_obs)
+        return values.at[idx].set(value_fn(rows).astype(jnp.float32), mode="drop")
+
+    return over_chunks_of(truncated, chunk, evaluate, jnp.zeros((n,), jnp.float32))
+
+
 def gae(traj_value, traj_reward, traj_done, traj_trunc_bootstrap, last_value, gamma, lam):
     """Generalised advantage estimation over a [T, N] rollout.
 
@@ -278,6 +296,7 @@ class Trainer(NamedTuple):
     network: Any
     init: Callable  # (key, env_params) -> RunnerState
     run: Callable  # (RunnerState, env_params, num_updates: static int) -> (RunnerState, metrics)
+    rollout: Callable  # (RunnerState, env_params) -> (RunnerState, Transition of [num_steps, num_envs])
     policy: Callable  # (params, obs, key, greedy) -> action
     evaluate: Callable  # (params, key, env_params, num_episodes, max_steps, greedy) -> dict
 
@@ -297,6 +316,10 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         raise ValueError(f"num_envs={N} does not split over the mesh's data axis ({data_size(mesh)} devices)")
     on_data = env_constraint(mesh)
     batched_step = batch_step_of(env)
+    # the truncation bootstrap compacts within each device's share of the envs (as AutoReset's
+    # reset_groups), not across the whole batch
+    groups = data_size(mesh)
+    bootstrap_chunk = max(1, -(-(N // groups) // BOOTSTRAP_CHUNK_DIVISOR))
 
     def make_optimizer():
         if config.anneal_lr:
@@ -335,9 +358,17 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         obs, env_state, reward, term, trunc, info = on_data(batched_step(
             jax.random.split(k_env, N), rs.env_state, action, env_params))
         done = term | trunc
-        # bootstrap a time-limit cut with the value of the observation the episode ended in
-        _, final_value = network.apply(rs.params, policy_inputs(info["final_obs"]))
-        boot = jnp.where(trunc & ~term, config.gamma * final_value, 0.0)
+        # bootstrap a time-limit cut with the value of the observation the episode ended in; the
+        # network sees only the truncated envs' final observations, not a second full batch
+        value_fn = lambda o: network.apply(rs.params, policy_inputs(o))[1]
+        values_of = lambda o, t: truncation_values(value_fn, o, t, bootstrap_chunk)
+        if groups == 1:
+            final_value = values_of(info["final_obs"], trunc & ~term)
+        else:
+            grouped = jax.tree_util.tree_map(lambda x: x.reshape((groups, N // groups) + x.shape[1:]),
+                                             (info["final_obs"], trunc & ~term))
+            final_value = jax.vmap(values_of)(*grouped).reshape(N)
+        boot = config.gamma * final_value
         ep_return = rs.ep_return + reward
         ep_length = rs.ep_length + 1
         tr = Transition(obs=rs.obs, mask=mask, action=action, log_prob=log_prob, value=value,
@@ -388,8 +419,13 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
                     return_sum=per_window(traj.ep_return), length_sum=per_window(traj.ep_length),
                     reward_sum=per_window(traj.reward))
 
+    def rollout(rs: RunnerState, env_params):
+        """num_steps steps of every env under the current policy (parameters unchanged)."""
+        env_params = env.default_params if env_params is None else env_params
+        return jax.lax.scan(lambda r, x: env_step(r, env_params, x), rs, None, length=T)
+
     def one_update(rs: RunnerState, env_params):
-        rs, traj = jax.lax.scan(lambda r, x: env_step(r, env_params, x), rs, None, length=T)
+        rs, traj = rollout(rs, env_params)
         _, last_value = network.apply(rs.params, policy_inputs(rs.obs))
         advantages, returns = gae(traj.value, traj.reward, traj.done, traj.trunc_bootstrap, last_value,
                                   config.gamma, config.gae_lambda)
@@ -433,7 +469,7 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
             step, (obs, state, key, zeros, zeros, jnp.zeros((num_episodes,), jnp.int32)), None, length=max_steps)
         return dict(success_rate=success.mean(), unfinished=jnp.sum(~ended), mean_length=length.mean())
 
-    return Trainer(config, network, init, run, policy, evaluate)
+    return Trainer(config, network, init, run, rollout, policy, evaluate)
 
 
 def make_train(config: PPOConfig, env, env_params=None, mesh=None) -> Callable:

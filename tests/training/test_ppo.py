@@ -254,3 +254,57 @@ def test_step_without_reset_hands_the_inner_env_the_same_key():
     for i in range(3):
         ref, fast = rewards(jax.random.key(i))
         assert float(ref) == float(fast)
+
+
+@pytest.mark.parametrize("n,chunk", [(37, 1), (37, 4), (37, 37), (37, 64), (1, 1)])
+def test_truncation_values_are_the_values_of_the_truncated_rows_only(n, chunk):
+    obs = {"x": jax.random.normal(jax.random.key(n), (n, 3)), "poison": jnp.zeros((n,))}
+    masks = [np.zeros(n, bool), np.ones(n, bool), np.arange(n) == n - 1,
+             np.asarray(jax.random.bernoulli(jax.random.key(chunk), 0.3, (n,)))]
+    for mask in masks:
+        # a row the function must never see gives NaN: only the padding of the last chunk may
+        # evaluate it, and those values are dropped
+        o = {**obs, "poison": jnp.where(jnp.asarray(mask), 0.0, jnp.nan)}
+        value_fn = lambda rows: jnp.sum(rows["x"] ** 2, axis=-1) + 2 * rows["x"][:, 0] + rows["poison"]
+        got = jax.jit(lambda o, m: ppo.truncation_values(value_fn, o, m, chunk))(o, jnp.asarray(mask))
+        full = np.sum(np.asarray(obs["x"]) ** 2, axis=-1) + 2 * np.asarray(obs["x"])[:, 0]
+        np.testing.assert_allclose(np.asarray(got), np.where(mask, full, 0.0), rtol=1e-6, atol=1e-6)
+    # vmapped over several masks at once (a study's runs): each row of the batch as alone
+    stack = jnp.asarray(np.stack(masks))
+    got = jax.vmap(lambda m: ppo.truncation_values(lambda r: r["x"][:, 1], obs, m, chunk))(stack)
+    np.testing.assert_array_equal(np.asarray(got), np.where(np.stack(masks), np.asarray(obs["x"])[:, 1], 0.0))
+
+
+class _Countdown:
+    """Never terminates; truncates when its counter reaches LIMIT. It starts at a random count, so
+    envs truncate on different steps, several per step; the final observation is always [1, 1]."""
+
+    LIMIT = 8
+    num_actions = 2
+    default_params = None
+
+    def reset(self, key, params):
+        t = jax.random.randint(key, (), 0, self.LIMIT)
+        return self._obs(t), t
+
+    def _obs(self, t):
+        return {"state": jnp.stack([t / self.LIMIT, 1.0]).astype(jnp.float32)}
+
+    def step(self, key, t, action, params):
+        t = t + 1
+        return self._obs(t), t, jnp.float32(0.0), jnp.bool_(False), t >= self.LIMIT, {"success": jnp.bool_(False)}
+
+
+def test_rollout_bootstraps_every_truncation_with_the_value_of_its_final_observation():
+    config = ppo.make_config("fast", num_envs=256, num_steps=16, total_steps=4096, window=256, minibatch_size=1024)
+    trainer = ppo.make_trainer(config, AutoReset(_Countdown()))
+    rs = trainer.init(jax.random.key(0))
+    # parameters far from the init, so that V([1, 1]) is not near 0
+    rs = rs.replace(params=jax.tree_util.tree_map(lambda x: x + 0.3, rs.params))
+    _, traj = jax.jit(trainer.rollout)(rs, None)
+    _, final_value = trainer.network.apply(rs.params, {"state": jnp.ones((1, 2))})
+    done = np.asarray(traj.done)
+    assert done.sum(axis=1).max() > 256 // ppo.BOOTSTRAP_CHUNK_DIVISOR  # steps with several chunks of truncations
+    assert abs(float(final_value[0])) > 1e-3
+    want = np.where(done, config.gamma * float(final_value[0]), 0.0)
+    np.testing.assert_allclose(np.asarray(traj.trunc_bootstrap), want, rtol=1e-6, atol=1e-7)
