@@ -54,6 +54,11 @@ class _ReferenceMLP(nn.Module):
                 _SeparateHead(128, 1, 1.0, self.dtype, name="critic")(h)[..., 0])
 
 
+def _perturbed(params, seed):
+    rng = np.random.default_rng(seed)
+    return jax.tree_util.tree_map(lambda x: x + 0.1 * rng.normal(size=x.shape).astype(np.float32), params)
+
+
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
 def test_minigrid_heads_have_nn_dense_parameters_and_outputs(dtype):
     obs = _minigrid_obs(9)
@@ -66,7 +71,7 @@ def test_minigrid_heads_have_nn_dense_parameters_and_outputs(dtype):
         assert got.dtype == jnp.float32
         np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
     # non-trivial parameters: the critic's and actor's first layers must not be swapped or mixed
-    params = jax.tree_util.tree_map(lambda x: x + 0.1 * jax.random.normal(jax.random.key(5), x.shape), params)
+    params = _perturbed(params, 5)
     logits, value = net.apply(params, obs)
     want_logits, want_value = ref.apply(params, obs)
     tol = 1e-6 if dtype == "float32" else 2e-2
@@ -84,7 +89,7 @@ def test_mlp_heads_have_nn_dense_parameters_and_outputs():
     for got, want in zip(jax.tree_util.tree_leaves(params), jax.tree_util.tree_leaves(ref_params)):
         np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
     assert jax.tree_util.tree_structure(params) == jax.tree_util.tree_structure(ref_params)
-    params = jax.tree_util.tree_map(lambda x: x + 0.1 * jax.random.normal(jax.random.key(3), x.shape), params)
+    params = _perturbed(params, 3)
     for got, want in zip(net.apply(params, obs), ref.apply(params, obs)):
         np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-6, atol=1e-6)
 
