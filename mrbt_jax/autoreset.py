@@ -113,13 +113,8 @@ class AutoReset:
             k_step, states, actions, params)
         info = {**info, "final_obs": obs}
         done = (terminated | truncated).reshape(n)
-        if g == 1:
-            obs, states = self._reset_finished(k_reset, done, obs, states, params)
-        else:  # compaction within each group of n / g consecutive envs (one device's share)
-            grouped = jax.tree_util.tree_map(lambda x: x.reshape((g, n // g) + x.shape[1:]),
-                                             (k_reset, done, obs, states))
-            out = jax.vmap(self._reset_finished, in_axes=(0, 0, 0, 0, None))(*grouped, params)
-            obs, states = jax.tree_util.tree_map(lambda x: x.reshape((n,) + x.shape[2:]), out)
+        # compaction within each group of n / g consecutive envs (one device's share)
+        obs, states = within_groups(lambda *xs: self._reset_finished(*xs, params), g, k_reset, done, obs, states)
         return obs, states, reward, terminated, truncated, info
 
     def _reset_finished(self, k_reset, done, obs, states, params):
@@ -135,6 +130,17 @@ class AutoReset:
             return jax.tree_util.tree_map(put, obs, obs_new), jax.tree_util.tree_map(put, states, states_new)
 
         return over_chunks_of(done, self.chunk_size(n), reset_chunk, (obs, states))
+
+
+def within_groups(fn, groups: int, *args):
+    """fn applied to each of `groups` equal runs of consecutive rows of args (the leading axis of
+    every leaf), vmapped over the runs, the results' runs put back in order: a compaction inside
+    fn then stays within one device's share of a sharded batch. fn(*args) when groups == 1."""
+    if groups == 1:
+        return fn(*args)
+    n = jax.tree_util.tree_leaves(args)[0].shape[0]
+    split = jax.tree_util.tree_map(lambda x: x.reshape((groups, n // groups) + x.shape[1:]), args)
+    return jax.tree_util.tree_map(lambda x: x.reshape((n,) + x.shape[2:]), jax.vmap(fn)(*split))
 
 
 def over_chunks_of(mask, chunk: int, body, carry):

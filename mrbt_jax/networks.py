@@ -91,9 +91,6 @@ class _Head(nn.Module):
         x = nn.tanh(_affine(x, *self.Dense_1(self.hidden), self.dtype))
         return _affine(x, *self.Dense_2(self.hidden), self.dtype).astype(jnp.float32)
 
-    def __call__(self, x):
-        return self.rest(_affine(x, *self.first_layer(x.shape[-1]), self.dtype))
-
 
 def _actor_critic_heads(h, hidden: int, num_actions: int, dtype):
     """(logits, value) of the actor and critic heads over the shared features h. Both heads'

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from mrbt_jax.autoreset import AutoReset, batch_step_of, over_chunks_of
+from mrbt_jax.autoreset import AutoReset, batch_step_of, over_chunks_of, within_groups
 from mrbt_jax.networks import (
     COMPUTE_DTYPES,
     CONV_FORMS,
@@ -361,13 +361,8 @@ def make_trainer(config: PPOConfig, env, mesh=None) -> Trainer:
         # bootstrap a time-limit cut with the value of the observation the episode ended in; the
         # network sees only the truncated envs' final observations, not a second full batch
         value_fn = lambda o: network.apply(rs.params, policy_inputs(o))[1]
-        values_of = lambda o, t: truncation_values(value_fn, o, t, bootstrap_chunk)
-        if groups == 1:
-            final_value = values_of(info["final_obs"], trunc & ~term)
-        else:
-            grouped = jax.tree_util.tree_map(lambda x: x.reshape((groups, N // groups) + x.shape[1:]),
-                                             (info["final_obs"], trunc & ~term))
-            final_value = jax.vmap(values_of)(*grouped).reshape(N)
+        final_value = within_groups(lambda o, t: truncation_values(value_fn, o, t, bootstrap_chunk), groups,
+                                    info["final_obs"], trunc & ~term)
         boot = config.gamma * final_value
         ep_return = rs.ep_return + reward
         ep_length = rs.ep_length + 1
