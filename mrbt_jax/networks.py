@@ -92,16 +92,36 @@ class _Head(nn.Module):
         return _affine(x, *self.Dense_2(self.hidden), self.dtype).astype(jnp.float32)
 
 
-def _actor_critic_heads(h, hidden: int, num_actions: int, dtype):
-    """(logits, value) of the actor and critic heads over the shared features h. Both heads'
-    first layers read h, so they run as one matmul with the two kernels side by side (the
-    parameters stay the two heads' own): one GEMM and one backward pass instead of two over the
-    widest layer of the heads (docs/performance.md, "PPO with the MRBT")."""
+def _actor_critic_heads(parts, hidden: int, num_actions: int, dtype):
+    """(logits, value) of the actor and critic heads over the shared features, the concatenation
+    of `parts` along the last axis. Both heads' first layers read the features, so they run as one
+    matmul with the two kernels side by side (the parameters stay the two heads' own): one GEMM and
+    one backward pass instead of two over the widest layer of the heads. The features are never
+    concatenated: each part multiplies its own rows of the kernel and the products are summed in
+    float32, which saves writing (and, in the gradient, reading) a [batch, features] tensor
+    (docs/performance.md, "PPO with the MRBT")."""
     actor = _Head(hidden, num_actions, 0.01, dtype, name="actor")
     critic = _Head(hidden, 1, 1.0, dtype, name="critic")
-    (ka, ba), (kc, bc) = actor.first_layer(h.shape[-1]), critic.first_layer(h.shape[-1])
-    pre = _affine(h, jnp.concatenate([ka, kc], axis=1), jnp.concatenate([ba, bc]), dtype)
+    width = sum(part.shape[-1] for part in parts)
+    (ka, ba), (kc, bc) = actor.first_layer(width), critic.first_layer(width)
+    kernel = jnp.concatenate([ka, kc], axis=1).astype(dtype)
+    pre, row = jnp.concatenate([ba, bc]).astype(dtype).astype(jnp.float32), 0
+    for part in parts:
+        rows = part.shape[-1]
+        pre = pre + jnp.matmul(part.astype(dtype), kernel[row:row + rows], preferred_element_type=jnp.float32)
+        row += rows
+    pre = pre.astype(dtype)
     return actor.rest(pre[..., :hidden]), critic.rest(pre[..., hidden:])[..., 0]
+
+
+def one_hot(ids, n: int, dtype):
+    """jax.nn.one_hot(ids, n, dtype=dtype): zeros for an id outside [0, n). The class ids pass
+    through an optimization barrier so that XLA compares against a broadcast [n] vector, which it
+    fuses into the matmul reading the one-hot, instead of folding them into a full-size iota that
+    it writes out (s32[2^20, 18, 64] per PPO minibatch for LockedRoom's mission: 9 % of the
+    gradient's time on an H100, docs/performance.md)."""
+    classes = jax.lax.optimization_barrier(jnp.arange(n, dtype=jnp.asarray(ids).dtype))
+    return (ids[..., None] == classes).astype(dtype)
 
 
 class _MissionEmbedding(nn.Module):
@@ -114,8 +134,7 @@ class _MissionEmbedding(nn.Module):
 
     @nn.compact
     def __call__(self, tokens):
-        one_hot = jax.nn.one_hot(tokens, self.vocab, dtype=self.dtype)
-        emb = nn.Dense(self.features, use_bias=False, dtype=self.dtype)(one_hot)
+        emb = nn.Dense(self.features, use_bias=False, dtype=self.dtype)(one_hot(tokens, self.vocab, self.dtype))
         return emb.reshape(*tokens.shape[:-1], -1)
 
 
@@ -124,7 +143,7 @@ def _mission_features(tokens, vocab: int, encoding: str, dtype):
     extractor flattens its one-hot MultiDiscrete mission) or a learned embedding per word."""
     if encoding == "onehot":
         # one_hot rather than a gather: an out-of-range id gives zeros, not NaN (run.py checks it)
-        return jax.nn.one_hot(tokens, vocab, dtype=dtype).reshape(*tokens.shape[:-1], -1)
+        return one_hot(tokens, vocab, dtype).reshape(*tokens.shape[:-1], -1)
     return _MissionEmbedding(vocab, dtype=dtype)(tokens)
 
 
@@ -146,10 +165,18 @@ class _ViewsDense(nn.Module):
         return out + bias
 
 
+#: cuDNN's bfloat16/float16 tensor-core convolutions want input channels in multiples of this
+_CHANNEL_MULTIPLE = 8
+
+
 class _DenseAsConv(nn.Module):
     """nn.Dense(features)'s parameters over the concatenated 2x2 patch (rows: views (0,0), (0,1),
     (1,0), (1,1), channels within), applied as one 2x2 VALID convolution: that row order is the
-    HWIO kernel flattened, so the kernel is a reshape and checkpoints load in every form."""
+    HWIO kernel flattened, so the kernel is a reshape and checkpoints load in every form.
+
+    An input whose channels are not a multiple of 8 (the image's 3) is padded with zero channels,
+    and the kernel with zero rows, before the convolution: cuDNN's tensor-core kernels would pad
+    it in a pass of their own, where this padding fuses into the cast that writes the input."""
 
     features: int
     dtype: jnp.dtype = jnp.float32
@@ -160,9 +187,12 @@ class _DenseAsConv(nn.Module):
         kernel = self.param("kernel", nn.initializers.lecun_normal(), (4 * c, self.features),
                             jnp.float32).astype(self.dtype)
         bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
-        out = jax.lax.conv_general_dilated(x.astype(self.dtype).reshape(-1, h, w, c),
-                                           kernel.reshape(2, 2, c, self.features), (1, 1), "VALID",
-                                           dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        x, kernel = x.astype(self.dtype).reshape(-1, h, w, c), kernel.reshape(2, 2, c, self.features)
+        if c % _CHANNEL_MULTIPLE:
+            extra = _CHANNEL_MULTIPLE - c % _CHANNEL_MULTIPLE
+            x = jnp.pad(x, ((0, 0), (0, 0), (0, 0), (0, extra)))
+            kernel = jnp.pad(kernel, ((0, 0), (0, 0), (0, extra), (0, 0)))
+        out = jax.lax.conv_general_dilated(x, kernel, (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC"))
         return out.reshape(*lead, h - 1, w - 1, self.features) + bias
 
 
@@ -213,8 +243,8 @@ class MiniGridActorCritic(nn.Module):
         if "mission" in obs:
             feats.append(_mission_features(obs["mission"], self.mission_vocab, self.mission_encoding, self.dtype))
         if "direction" in obs:
-            feats.append(jax.nn.one_hot(obs["direction"], 4, dtype=self.dtype))
-        return _actor_critic_heads(jnp.concatenate(feats, axis=-1), self.hidden, self.num_actions, self.dtype)
+            feats.append(one_hot(obs["direction"], 4, self.dtype))
+        return _actor_critic_heads(feats, self.hidden, self.num_actions, self.dtype)
 
 
 class MLPActorCritic(nn.Module):
@@ -231,7 +261,7 @@ class MLPActorCritic(nn.Module):
         feats = [obs["state"].astype(self.dtype)]
         if "mission" in obs:
             feats.append(_mission_features(obs["mission"], self.mission_vocab, self.mission_encoding, self.dtype))
-        return _actor_critic_heads(jnp.concatenate(feats, axis=-1), self.hidden, self.num_actions, self.dtype)
+        return _actor_critic_heads(feats, self.hidden, self.num_actions, self.dtype)
 
 
 #: computation dtypes a network may run in (`PPOConfig.compute_dtype`)

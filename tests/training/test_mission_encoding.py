@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mrbt_jax import ppo
-from mrbt_jax.networks import MiniGridActorCritic, MLPActorCritic, network_for
+from mrbt_jax.networks import MiniGridActorCritic, MLPActorCritic, network_for, one_hot
 
 
 def _fetch_obs(b=4, words=12, vocab=12):
@@ -71,3 +71,41 @@ def test_paper_vec_preset_is_the_papers_update_shape():
     assert (vec.minibatch_size, vec.update_epochs) == (paper.minibatch_size, paper.update_epochs) == (64, 10)
     assert vec.num_minibatches * vec.update_epochs == 320  # gradient steps per update, as the original
     assert vec.num_envs == 32
+
+
+_ID_CORPUS = [
+    np.array(3, np.int32),                                    # a scalar id
+    np.arange(-3, 12, dtype=np.int32),                        # below, inside and above [0, 9)
+    np.array([[0, 8], [9, -1]], np.int32),                    # both edges and one past each
+    np.random.default_rng(0).integers(-20, 30, (4, 5, 6)).astype(np.int32),
+    np.array([0, 7, 200, 255], np.uint8),                     # unsigned ids, out of range above only
+    np.array([np.iinfo(np.int32).min, np.iinfo(np.int32).max], np.int32),
+]
+
+
+@pytest.mark.parametrize("ids", _ID_CORPUS, ids=lambda a: f"{a.dtype}{list(a.shape)}")
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.bfloat16])
+def test_one_hot_equals_jax_one_hot_with_zeros_out_of_range(ids, dtype):
+    want = jax.nn.one_hot(ids, 9, dtype=dtype)
+    for fn in (one_hot, jax.jit(one_hot, static_argnums=(1, 2))):
+        got = fn(ids, 9, dtype)
+        assert got.dtype == want.dtype and got.shape == ids.shape + (9,)
+        np.testing.assert_array_equal(np.asarray(got, np.float32), np.asarray(want, np.float32))
+    # out-of-range ids are all-zero rows, in-range ids exactly one 1
+    counts = np.asarray(one_hot(ids, 9, jnp.float32)).reshape(-1, 9).sum(-1)
+    np.testing.assert_array_equal(counts, ((ids >= 0) & (ids < 9)).reshape(-1).astype(np.float32))
+
+
+def test_one_hot_under_vmap_and_in_the_embedding_gradient():
+    ids = jnp.asarray(np.random.default_rng(1).integers(-2, 14, (3, 7, 5)), jnp.int32)
+    got = jax.vmap(lambda i: one_hot(i, 12, jnp.float32))(ids)
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(jax.nn.one_hot(ids, 12)))
+    table = jax.random.normal(jax.random.key(2), (12, 4))
+    g = jax.random.normal(jax.random.key(3), (3, 7, 5, 4))
+    grad = jax.grad(lambda t: jnp.sum(g * (one_hot(ids, 12, jnp.float32) @ t)))(table)
+    # d/dtable[v] is the sum of the output gradients at the positions holding word v
+    want = np.zeros((12, 4), np.float32)
+    for pos in np.ndindex(ids.shape):
+        if 0 <= int(ids[pos]) < 12:
+            want[int(ids[pos])] += np.asarray(g[pos])
+    np.testing.assert_allclose(np.asarray(grad), want, rtol=1e-5, atol=1e-5)

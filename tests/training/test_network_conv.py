@@ -26,20 +26,22 @@ def _primitive_count(fn, name, *args):
     return count(jax.make_jaxpr(fn)(*args).jaxpr)
 
 
+@pytest.mark.parametrize("channels", [3, 8, 13])  # "direct" pads 3 and 13 to multiples of 8
 @pytest.mark.parametrize("form", ["im2col", "shifted", "direct"])
-def test_conv2x2_is_a_2x2_valid_convolution(form):
-    x = jax.random.normal(jax.random.key(0), (5, 7, 6, 3))
+def test_conv2x2_is_a_2x2_valid_convolution(form, channels):
+    x = jax.random.normal(jax.random.key(0), (5, 7, 6, channels))
     conv = Conv2x2(4, form=form)
     params = conv.init(jax.random.key(1), x)
     kernel = params["params"]["Dense_0"]["kernel"]  # rows: views (0,0), (0,1), (1,0), (1,1), channels within
     bias = params["params"]["Dense_0"]["bias"]
-    xs, k = np.asarray(x, np.float64), np.asarray(kernel, np.float64).reshape(2, 2, 3, 4)
+    assert kernel.shape == (4 * channels, 4)
+    xs, k = np.asarray(x, np.float64), np.asarray(kernel, np.float64).reshape(2, 2, channels, 4)
     want = sum(xs[:, dy:dy + 6, dx:dx + 5, :] @ k[dy, dx] for dy in (0, 1) for dx in (0, 1)) + np.asarray(bias)
     got = conv.apply(params, x)
     assert got.shape == (5, 6, 5, 4)
     np.testing.assert_allclose(np.asarray(got), want, rtol=1e-5, atol=1e-5)
     # leading batch dimensions (seeds x envs) pass through
-    got2 = conv.apply(params, x.reshape(1, 5, 7, 6, 3))
+    got2 = conv.apply(params, x.reshape(1, 5, 7, 6, channels))
     np.testing.assert_allclose(np.asarray(got2)[0], want, rtol=1e-5, atol=1e-5)
 
 

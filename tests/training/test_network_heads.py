@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mrbt_jax.networks import Conv2x2, _MissionEmbedding, network_for, orthogonal
+from mrbt_jax.networks import Conv2x2, network_for, orthogonal
 from tests.training.test_network_dtype import _minigrid_obs
 
 
@@ -26,6 +26,17 @@ class _SeparateHead(nn.Module):
         return nn.Dense(self.out, kernel_init=orthogonal(self.out_scale), dtype=self.dtype)(x).astype(jnp.float32)
 
 
+class _ReferenceEmbedding(nn.Module):
+    """The mission embedding as jax.nn.one_hot words times an nn.Dense table, flattened."""
+
+    dtype: jnp.dtype
+
+    @nn.compact
+    def __call__(self, tokens):
+        emb = nn.Dense(8, use_bias=False, dtype=self.dtype)(jax.nn.one_hot(tokens, 64, dtype=self.dtype))
+        return emb.reshape(*tokens.shape[:-1], -1)
+
+
 class _ReferenceMiniGrid(nn.Module):
     """The image network with each head as three nn.Dense layers applied one after another."""
 
@@ -37,7 +48,8 @@ class _ReferenceMiniGrid(nn.Module):
         x = obs["image"].astype(self.dtype)
         for ch in (16, 32, 64):
             x = nn.relu(Conv2x2(ch, self.dtype)(x))
-        h = jnp.concatenate([x.reshape(*x.shape[:-3], -1), _MissionEmbedding(64, dtype=self.dtype)(obs["mission"]),
+        mission = _ReferenceEmbedding(self.dtype, name="_MissionEmbedding_0")(obs["mission"])
+        h = jnp.concatenate([x.reshape(*x.shape[:-3], -1), mission,
                              jax.nn.one_hot(obs["direction"], 4, dtype=self.dtype)], axis=-1)
         return (_SeparateHead(64, self.num_actions, 0.01, self.dtype, name="actor")(h),
                 _SeparateHead(64, 1, 1.0, self.dtype, name="critic")(h)[..., 0])
