@@ -55,11 +55,14 @@ class _DenseParams(nn.Module):
 
     features: int
     kernel_init: Callable
+    use_bias: bool = True
 
     @nn.compact
     def __call__(self, in_features: int):
-        return (self.param("kernel", self.kernel_init, (in_features, self.features), jnp.float32),
-                self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32))
+        kernel = self.param("kernel", self.kernel_init, (in_features, self.features), jnp.float32)
+        if not self.use_bias:
+            return kernel, None
+        return kernel, self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32)
 
 
 def _affine(x, kernel, bias, dtype):
@@ -124,9 +127,34 @@ def one_hot(ids, n: int, dtype):
     return (ids[..., None] == classes).astype(dtype)
 
 
+@jax.custom_vjp
+def _embed(table, tokens):
+    """table[tokens], zero vectors for out-of-range ids (run.py checks the range up front). The
+    gradient is one_hot(tokens)^T @ g, a matmul that reads the one-hot as XLA builds it inside the
+    GEMM: the gather's own gradient is a scatter-add, and thousands of rows adding into the same
+    few vocabulary rows serialise on a GPU (one PPO minibatch's gradient 90x slower on an H200)."""
+    inside = (tokens >= 0) & (tokens < table.shape[0])  # take's own "fill" would wrap negative ids
+    rows = jnp.take(table, jnp.clip(tokens, 0, table.shape[0] - 1), axis=0)
+    return jnp.where(inside[..., None], rows, jnp.zeros_like(rows))
+
+
+def _embed_forward(table, tokens):
+    return _embed(table, tokens), (table, tokens)
+
+
+def _embed_backward(residuals, g):
+    table, tokens = residuals
+    words = one_hot(tokens, table.shape[0], g.dtype)
+    grad = jnp.einsum("...v,...f->vf", words, g, preferred_element_type=jnp.float32)
+    return grad.astype(table.dtype), None
+
+
+_embed.defvjp(_embed_forward, _embed_backward)
+
+
 class _MissionEmbedding(nn.Module):
-    """Token ids -> learned vectors, flattened. One-hot matmul rather than a gather so that an
-    out-of-range id gives a zero vector instead of NaN (run.py checks the range up front)."""
+    """Token ids -> learned vectors, flattened. The table is nn.Dense(features, use_bias=False)'s
+    kernel (the parameters of the one-hot matmul this replaces), looked up by `_embed`."""
 
     vocab: int
     features: int = 8
@@ -134,8 +162,9 @@ class _MissionEmbedding(nn.Module):
 
     @nn.compact
     def __call__(self, tokens):
-        emb = nn.Dense(self.features, use_bias=False, dtype=self.dtype)(one_hot(tokens, self.vocab, self.dtype))
-        return emb.reshape(*tokens.shape[:-1], -1)
+        table, _ = _DenseParams(self.features, nn.initializers.lecun_normal(), use_bias=False, name="Dense_0")(
+            self.vocab)
+        return _embed(table.astype(self.dtype), tokens).reshape(*tokens.shape[:-1], -1)
 
 
 def _mission_features(tokens, vocab: int, encoding: str, dtype):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mrbt_jax import ppo
-from mrbt_jax.networks import MiniGridActorCritic, MLPActorCritic, network_for, one_hot
+from mrbt_jax.networks import MiniGridActorCritic, MLPActorCritic, _MissionEmbedding, network_for, one_hot
 
 
 def _fetch_obs(b=4, words=12, vocab=12):
@@ -109,3 +109,33 @@ def test_one_hot_under_vmap_and_in_the_embedding_gradient():
         if 0 <= int(ids[pos]) < 12:
             want[int(ids[pos])] += np.asarray(g[pos])
     np.testing.assert_allclose(np.asarray(grad), want, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.bfloat16])
+def test_embedding_lookup_and_gradient_equal_the_one_hot_matmul(dtype):
+    """The embedding gathers rows forward and takes a one-hot matmul's gradient backward: both must
+    be those of one_hot(tokens) @ table, out-of-range ids included, per seed under vmap."""
+    rng = np.random.default_rng(4)
+    tokens = jnp.asarray(rng.integers(-3, 70, (2, 6, 18)), jnp.int32)  # 2 seeds; ids outside [0, 64) too
+    tables = jnp.asarray(rng.normal(size=(2, 64, 8)), jnp.float32)
+    g = jnp.asarray(rng.normal(size=(2, 6, 18 * 8)), jnp.float32)
+    emb = _MissionEmbedding(64, dtype=dtype)
+
+    def ours(table, tok, gi):
+        out = emb.apply({"params": {"Dense_0": {"kernel": table}}}, tok)
+        return jnp.sum(gi * out.astype(jnp.float32)), out
+
+    def reference(table, tok, gi):
+        out = (jax.nn.one_hot(tok, 64, dtype=dtype) @ table.astype(dtype)).reshape(6, -1)
+        return jnp.sum(gi * out.astype(jnp.float32)), out
+
+    (_, got), got_grad = jax.vmap(jax.value_and_grad(ours, has_aux=True))(tables, tokens, g)
+    (_, want), want_grad = jax.vmap(jax.value_and_grad(reference, has_aux=True))(tables, tokens, g)
+    np.testing.assert_array_equal(np.asarray(got, np.float32), np.asarray(want, np.float32))
+    tol = 1e-5 if dtype == jnp.float32 else 3e-2
+    np.testing.assert_allclose(np.asarray(got_grad), np.asarray(want_grad), rtol=tol, atol=tol)
+    # rows of ids never used get no gradient; an out-of-range id reads zeros
+    unused = np.setdiff1d(np.arange(64), np.asarray(tokens[0]))
+    assert unused.size and np.all(np.asarray(got_grad)[0, unused] == 0)
+    outside = np.repeat(np.asarray((tokens < 0) | (tokens >= 64)), 8, axis=-1)  # [2, 6, 18 * 8]
+    assert outside.any() and np.all(np.asarray(got, np.float32)[outside] == 0)
