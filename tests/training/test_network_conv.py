@@ -12,18 +12,26 @@ from mrbt_jax.networks import Conv2x2, MiniGridActorCritic, network_for
 from tests.training.test_network_dtype import _minigrid_obs
 
 
-def _primitive_count(fn, name, *args):
-    """How often primitive `name` occurs in fn's jaxpr, nested jaxprs (pjit, custom rules) included."""
+def _primitive_count(fn, name, *args, where=lambda eqn: True):
+    """How often primitive `name` occurs in fn's jaxpr (nested jaxprs, pjit and custom rules,
+    included), counting only the equations `where` accepts."""
     def count(jaxpr):
         n = 0
         for eqn in jaxpr.eqns:
-            n += eqn.primitive.name == name
+            n += eqn.primitive.name == name and where(eqn)
             for v in eqn.params.values():
                 inner = getattr(v, "jaxpr", v)
                 if hasattr(inner, "eqns"):
                     n += count(inner)
         return n
     return count(jax.make_jaxpr(fn)(*args).jaxpr)
+
+
+def _is_patch(eqn):
+    """A concatenation along channels into a 2x2 patch: four inputs, output 4x their channels."""
+    out = eqn.outvars[0].aval.shape
+    return len(eqn.invars) == 4 and eqn.params["dimension"] == len(out) - 1 and \
+        all(v.aval.shape[-1] * 4 == out[-1] for v in eqn.invars)
 
 
 @pytest.mark.parametrize("channels", [3, 8, 13])  # "direct" pads 3 and 13 to multiples of 8
@@ -33,8 +41,9 @@ def test_conv2x2_is_a_2x2_valid_convolution(form, channels):
     conv = Conv2x2(4, form=form)
     params = conv.init(jax.random.key(1), x)
     kernel = params["params"]["Dense_0"]["kernel"]  # rows: views (0,0), (0,1), (1,0), (1,1), channels within
-    bias = params["params"]["Dense_0"]["bias"]
     assert kernel.shape == (4 * channels, 4)
+    bias = jax.random.normal(jax.random.key(2), (4,))  # not the zeros of init: "direct" folds it into the kernel
+    params = {"params": {"Dense_0": {"kernel": kernel, "bias": bias}}}
     xs, k = np.asarray(x, np.float64), np.asarray(kernel, np.float64).reshape(2, 2, channels, 4)
     want = sum(xs[:, dy:dy + 6, dx:dx + 5, :] @ k[dy, dx] for dy in (0, 1) for dx in (0, 1)) + np.asarray(bias)
     got = conv.apply(params, x)
@@ -43,6 +52,17 @@ def test_conv2x2_is_a_2x2_valid_convolution(form, channels):
     # leading batch dimensions (seeds x envs) pass through
     got2 = conv.apply(params, x.reshape(1, 5, 7, 6, channels))
     np.testing.assert_allclose(np.asarray(got2)[0], want, rtol=1e-5, atol=1e-5)
+    # gradients (kernel and bias) against those of the tap sum
+    w = jax.random.normal(jax.random.key(3), (5, 6, 5, 4))
+
+    def tap_sum(p):
+        k4 = p["params"]["Dense_0"]["kernel"].reshape(2, 2, channels, 4)
+        y = sum(x[:, dy:dy + 6, dx:dx + 5, :] @ k4[dy, dx] for dy in (0, 1) for dx in (0, 1))
+        return jnp.sum(w * (y + p["params"]["Dense_0"]["bias"]))
+
+    got_g = jax.grad(lambda p: jnp.sum(w * conv.apply(p, x)))(params)
+    for a, b in zip(jax.tree_util.tree_leaves(got_g), jax.tree_util.tree_leaves(jax.grad(tap_sum)(params))):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-4)
 
 
 @pytest.mark.parametrize("form", ["shifted", "direct"])
@@ -64,10 +84,9 @@ def test_each_form_has_the_im2col_parameters_outputs_and_gradients(form):
     g_a, g_b = jax.jit(jax.grad(loss(im2col)))(params), jax.jit(jax.grad(loss(shifted)))(params)
     for a, b in zip(jax.tree_util.tree_leaves(g_a), jax.tree_util.tree_leaves(g_b)):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-5)
-    # the point of both forms: no patch tensor, so three concatenations fewer (one per conv layer)
-    n_a = _primitive_count(lambda p: im2col.apply(p, obs), "concatenate", params)
-    n_b = _primitive_count(lambda p: shifted.apply(p, obs), "concatenate", params)
-    assert n_a - n_b == 3
+    # the point of both forms: no patch tensor (im2col writes one per conv layer)
+    assert _primitive_count(lambda p: im2col.apply(p, obs), "concatenate", params, where=_is_patch) == 3
+    assert _primitive_count(lambda p: shifted.apply(p, obs), "concatenate", params, where=_is_patch) == 0
     n_conv = _primitive_count(lambda p: shifted.apply(p, obs), "conv_general_dilated", params)
     assert n_conv == (3 if form == "direct" else 0)
 
