@@ -144,9 +144,7 @@ def _embed_forward(table, tokens):
 
 def _embed_backward(residuals, g):
     table, tokens = residuals
-    # the barrier keeps XLA from fusing the compare into the minibatch's slicing of the tokens, which
-    # writes the one-hot out as pred[batch, words, vocab]; a plain token buffer it fuses into the GEMM
-    words = one_hot(jax.lax.optimization_barrier(tokens), table.shape[0], g.dtype)
+    words = one_hot(tokens, table.shape[0], g.dtype)
     grad = jnp.einsum("...v,...f->vf", words, g, preferred_element_type=jnp.float32)
     return grad.astype(table.dtype), None
 
@@ -205,12 +203,9 @@ class _DenseAsConv(nn.Module):
     (1,0), (1,1), channels within), applied as one 2x2 VALID convolution: that row order is the
     HWIO kernel flattened, so the kernel is a reshape and checkpoints load in every form.
 
-    An input whose channels are not a multiple of 8 (the image's 3) is padded to the next multiple
-    before the convolution: cuDNN's tensor-core kernels would pad it in a pass of their own, where
-    this padding fuses into the cast that writes the input. The first added channel is all ones and
-    carries the bias (its kernel row at tap (0, 0) is the bias, the other added rows zero), so the
-    bias is added inside the convolution and its gradient comes out of the weight gradient, not out
-    of a reduction over every output position."""
+    An input whose channels are not a multiple of 8 (the image's 3) is padded with zero channels,
+    and the kernel with zero rows, before the convolution: cuDNN's tensor-core kernels would pad
+    it in a pass of their own, where this padding fuses into the cast that writes the input."""
 
     features: int
     dtype: jnp.dtype = jnp.float32
@@ -222,14 +217,12 @@ class _DenseAsConv(nn.Module):
                             jnp.float32).astype(self.dtype)
         bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
         x, kernel = x.astype(self.dtype).reshape(-1, h, w, c), kernel.reshape(2, 2, c, self.features)
-        conv = lambda x, kernel: jax.lax.conv_general_dilated(x, kernel, (1, 1), "VALID",
-                                                              dimension_numbers=("NHWC", "HWIO", "NHWC"))
-        if c % _CHANNEL_MULTIPLE == 0:
-            return conv(x, kernel).reshape(*lead, h - 1, w - 1, self.features) + bias
-        extra = _CHANNEL_MULTIPLE - c % _CHANNEL_MULTIPLE
-        x = jnp.concatenate([x, jnp.ones_like(x[..., :1]), jnp.zeros((*x.shape[:-1], extra - 1), x.dtype)], -1)
-        bias_rows = jnp.zeros((2, 2, extra, self.features), kernel.dtype).at[0, 0, 0].set(bias)
-        return conv(x, jnp.concatenate([kernel, bias_rows], axis=2)).reshape(*lead, h - 1, w - 1, self.features)
+        if c % _CHANNEL_MULTIPLE:
+            extra = _CHANNEL_MULTIPLE - c % _CHANNEL_MULTIPLE
+            x = jnp.pad(x, ((0, 0), (0, 0), (0, 0), (0, extra)))
+            kernel = jnp.pad(kernel, ((0, 0), (0, 0), (0, extra), (0, 0)))
+        out = jax.lax.conv_general_dilated(x, kernel, (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC"))
+        return out.reshape(*lead, h - 1, w - 1, self.features) + bias
 
 
 class Conv2x2(nn.Module):

@@ -42,7 +42,7 @@ def test_conv2x2_is_a_2x2_valid_convolution(form, channels):
     params = conv.init(jax.random.key(1), x)
     kernel = params["params"]["Dense_0"]["kernel"]  # rows: views (0,0), (0,1), (1,0), (1,1), channels within
     assert kernel.shape == (4 * channels, 4)
-    bias = jax.random.normal(jax.random.key(2), (4,))  # not the zeros of init: "direct" folds it into the kernel
+    bias = jax.random.normal(jax.random.key(2), (4,))  # not the zeros of init
     params = {"params": {"Dense_0": {"kernel": kernel, "bias": bias}}}
     xs, k = np.asarray(x, np.float64), np.asarray(kernel, np.float64).reshape(2, 2, channels, 4)
     want = sum(xs[:, dy:dy + 6, dx:dx + 5, :] @ k[dy, dx] for dy in (0, 1) for dx in (0, 1)) + np.asarray(bias)
