@@ -120,9 +120,9 @@ def _actor_critic_heads(parts, hidden: int, num_actions: int, dtype):
 def one_hot(ids, n: int, dtype):
     """jax.nn.one_hot(ids, n, dtype=dtype): zeros for an id outside [0, n). The class ids pass
     through an optimization barrier so that XLA compares against a broadcast [n] vector, which it
-    fuses into the matmul reading the one-hot, instead of folding them into a full-size iota that
-    it writes out (s32[2^20, 18, 64] per PPO minibatch for LockedRoom's mission: 9 % of the
-    gradient's time on an H100, docs/performance.md)."""
+    can fuse into the matmul reading the one-hot, instead of folding them into a full-size iota that
+    it writes out (s32[2^20, 18, 64] per PPO minibatch for LockedRoom's mission: 11 % of a
+    minibatch gradient's time on an H100, docs/performance.md)."""
     classes = jax.lax.optimization_barrier(jnp.arange(n, dtype=jnp.asarray(ids).dtype))
     return (ids[..., None] == classes).astype(dtype)
 
@@ -234,7 +234,7 @@ class Conv2x2(nn.Module):
     concatenates the views into one patch tensor and multiplies once; "shifted" multiplies each
     view by its block of the same kernel and sums, so no patch tensor is written; it measured
     slower than "im2col" on an H200 and on the CPU (docs/performance.md), so "im2col" is the default.
-    "direct" is one convolution op (cuDNN on a GPU), for GPUs: 1.05x im2col on an H100, 39x slower
+    "direct" is one convolution op (cuDNN on a GPU), for GPUs: 1.16x im2col in PPO on an H100, 39x slower
     on XLA:CPU, and vmapped over per-seed parameters it becomes the grouped convolution above."""
 
     features: int
