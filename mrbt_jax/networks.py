@@ -130,9 +130,9 @@ def one_hot(ids, n: int, dtype):
 @jax.custom_vjp
 def _embed(table, tokens):
     """table[tokens], zero vectors for out-of-range ids (run.py checks the range up front). The
-    gradient is one_hot(tokens)^T @ g, a matmul that reads the one-hot as XLA builds it inside the
-    GEMM: the gather's own gradient is a scatter-add, and thousands of rows adding into the same
-    few vocabulary rows serialise on a GPU (one PPO minibatch's gradient 90x slower on an H200)."""
+    gradient is one_hot(tokens)^T @ g, a matmul: the gather's own gradient is a scatter-add, and a
+    minibatch's millions of words adding into the same few table rows serialise on a GPU (one PPO
+    minibatch's gradient 90x slower on an H200). Forward, the gather reads no one-hot at all."""
     inside = (tokens >= 0) & (tokens < table.shape[0])  # take's own "fill" would wrap negative ids
     rows = jnp.take(table, jnp.clip(tokens, 0, table.shape[0] - 1), axis=0)
     return jnp.where(inside[..., None], rows, jnp.zeros_like(rows))
