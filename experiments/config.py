@@ -46,6 +46,10 @@ DEFAULTS: dict[str, Any] = {
     # GPU: deterministic XLA kernels and no autotuning, so that the same command on the same card
     # gives the same metrics (CPU runs are bit-identical either way); experiments/reproducibility.py
     "reproducible": False,
+    # envs the auto-reset resets per pass: auto | a positive int | null (every env every step, no
+    # compaction: 1.05-1.22x faster on an H100 at 2^8-2^12 LockedRoom envs, docs/performance.md);
+    # the same results either way, only the speed differs (mrbt_jax.autoreset.AutoReset)
+    "reset_chunk": "auto",
 }
 
 ABLATION_CHOICES = ("task", "procedure", "rbt", "mrbt", "all")
@@ -202,6 +206,10 @@ def validate(cfg: dict) -> dict:
 
         if importlib.util.find_spec("wandb") is None:
             raise ConfigError("logger=wandb needs the wandb package (pip install wandb)")
+    chunk = cfg["reset_chunk"]
+    positive = isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1
+    if not (chunk is None or chunk == "auto" or positive):
+        raise ConfigError(f"reset_chunk must be 'auto', a positive int or null, got {quote(chunk)}")
     if cfg["resume"] is not None:
         return cfg
     if not cfg["env"]:

@@ -79,13 +79,16 @@ def prepare(argv: list[str]):
         saved_path = run_dir / "config.yaml"
         if not saved_path.exists():
             raise ConfigError(f"resume={run_dir}: no config.yaml there (not a run folder)")
-        allowed = {"resume", "progress", "devices", "mesh", "distributed", "logger"}  # where it runs, not what
+        # where and how fast it runs, not what it computes
+        allowed = {"resume", "progress", "devices", "mesh", "distributed", "logger", "reset_chunk"}
         extra = [k.split("=")[0] for k in argv if k.split("=")[0] not in allowed]
         if extra:
             raise ConfigError(f"resume takes the run's own config; only {sorted(allowed)} may be given, got {extra}")
         saved = read_run_config(run_dir)
+        given = {k.split("=")[0] for k in argv}
+        keep = {"reset_chunk"} - given  # the run's own choice unless this command gives another
         cfg = {**DEFAULTS, **saved["config"], "resume": str(run_dir),
-               **{k: cfg[k] for k in allowed - {"resume"}}}
+               **{k: cfg[k] for k in allowed - {"resume"} - keep}}
         reproducibility.request(cfg["reproducible"])
         start_runtime(cfg)
         return cfg, int(saved["seeds"]), run_dir

@@ -163,7 +163,7 @@ def build_study(cfg: dict, seeds: int) -> Study:
         spec, spec_path = load_run_spec(cfg, base.task_space.name)
     wrapper = MRBTWrapper(base, spec, "all" if len(ablations) > 1 else ablations[0])
     # each device of the mesh's data axis compacts and resets its own finished envs
-    env = AutoReset(wrapper, reset_groups=shd.data_size(mesh))
+    env = AutoReset(wrapper, reset_chunk=cfg.get("reset_chunk", "auto"), reset_groups=shd.data_size(mesh))
     pcfg = ppo_config(cfg)
     vocab = mission_vocab_of(base)
     if vocab is not None and "mission_vocab" not in cfg["ppo"]:
