@@ -206,10 +206,10 @@ def validate(cfg: dict) -> dict:
 
         if importlib.util.find_spec("wandb") is None:
             raise ConfigError("logger=wandb needs the wandb package (pip install wandb)")
-    chunk = cfg["reset_chunk"]
-    positive = isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1
-    if not (chunk is None or chunk == "auto" or positive):
-        raise ConfigError(f"reset_chunk must be 'auto', a positive int or null, got {quote(chunk)}")
+    from mrbt_jax.autoreset import is_reset_chunk
+
+    if not is_reset_chunk(cfg["reset_chunk"]):
+        raise ConfigError(f"reset_chunk must be 'auto', a positive int or null, got {quote(cfg['reset_chunk'])}")
     if cfg["resume"] is not None:
         return cfg
     if not cfg["env"]:

@@ -81,12 +81,12 @@ def prepare(argv: list[str]):
             raise ConfigError(f"resume={run_dir}: no config.yaml there (not a run folder)")
         # where and how fast it runs, not what it computes
         allowed = {"resume", "progress", "devices", "mesh", "distributed", "logger", "reset_chunk"}
-        extra = [k.split("=")[0] for k in argv if k.split("=")[0] not in allowed]
+        given = [k.split("=")[0] for k in argv]
+        extra = [k for k in given if k not in allowed]
         if extra:
             raise ConfigError(f"resume takes the run's own config; only {sorted(allowed)} may be given, got {extra}")
         saved = read_run_config(run_dir)
-        given = {k.split("=")[0] for k in argv}
-        keep = {"reset_chunk"} - given  # the run's own choice unless this command gives another
+        keep = {"reset_chunk"} - set(given)  # the run's own choice unless this command gives another
         cfg = {**DEFAULTS, **saved["config"], "resume": str(run_dir),
                **{k: cfg[k] for k in allowed - {"resume"} - keep}}
         reproducibility.request(cfg["reproducible"])

@@ -14,6 +14,11 @@ def _is_positive_int(x) -> bool:
     return isinstance(x, int) and not isinstance(x, bool) and x >= 1
 
 
+def is_reset_chunk(x) -> bool:
+    """Whether x is a valid `AutoReset(reset_chunk=...)`: "auto", a positive int or None."""
+    return x is None or x == "auto" or _is_positive_int(x)
+
+
 #: AutoReset's default chunk: about 1/64 of the batch is reset per loop pass: one pass per step while
 #: episodes last 64+ steps on average, more passes (each as cheap) when they are shorter
 AUTO_RESET_CHUNK_DIVISOR = 64
@@ -45,7 +50,7 @@ class AutoReset:
     """
 
     def __init__(self, env, reset_chunk: int | str | None = "auto", reset_groups: int = 1):
-        if not (reset_chunk is None or reset_chunk == "auto" or _is_positive_int(reset_chunk)):
+        if not is_reset_chunk(reset_chunk):
             raise ValueError(f"reset_chunk must be 'auto', a positive int or None, got {reset_chunk!r}")
         if not _is_positive_int(reset_groups):
             raise ValueError(f"reset_groups must be a positive int, got {reset_groups!r}")
