@@ -225,6 +225,40 @@ class _DenseAsConv(nn.Module):
         return out.reshape(*lead, h - 1, w - 1, self.features) + bias
 
 
+def _row_band(kernel, width: int):
+    """The 2x2 kernel (rows: views (0,0), (0,1), (1,0), (1,1), channels within) as two banded
+    matrices, one per kernel row: band[dy] maps an input image row (width x channels, flattened)
+    to an output row ((width - 1) x features), band[dy][(x + dx, c), (x, f)] = kernel[dy, dx, c, f]."""
+    c, features = kernel.shape[0] // 4, kernel.shape[1]
+    taps = kernel.reshape(2, 2, c, features)
+    # the 0/1 shifts pick entries, so the band is exact in the kernel's dtype
+    shift = np.stack([np.eye(width, width - 1, k=-dx) for dx in (0, 1)]).astype(kernel.dtype)
+    band = jnp.einsum("dio,ydcf->yicof", shift, taps)
+    return band.reshape(2, width * c, (width - 1) * features)
+
+
+class _DenseAsRowConv(nn.Module):
+    """nn.Dense(features)'s parameters over the 2x2 patch (as `_DenseAsConv`), applied to image rows:
+    each pair of adjacent rows, flattened and concatenated, times the two banded matrices of
+    `_row_band` stacked, gives one output row. The matrices are [2 x w x c, (w - 1) x features] (42 x 96,
+    192 x 160, 320 x 256 for the 7x7 view) where the patch matmul is [4 x c, features] (12 x 16 ...):
+    2.5-3.5x the multiply-adds, on shapes that fill a GPU's tensor cores (docs/performance.md)."""
+
+    features: int
+    dtype: jnp.dtype = jnp.float32
+
+    @nn.compact
+    def __call__(self, x):
+        lead, (h, w, c) = x.shape[:-3], x.shape[-3:]
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), (4 * c, self.features),
+                            jnp.float32).astype(self.dtype)
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
+        band = _row_band(kernel, w).reshape(2 * w * c, (w - 1) * self.features)
+        x = x.astype(self.dtype).reshape(-1, h, w * c)
+        out = jnp.matmul(jnp.concatenate([x[:, :-1], x[:, 1:]], axis=-1), band) + jnp.tile(bias, w - 1)
+        return out.reshape(*lead, h - 1, w - 1, self.features)
+
+
 class Conv2x2(nn.Module):
     """A 2x2 VALID convolution as matmuls over the 4 shifted views of its input.
 
@@ -235,7 +269,10 @@ class Conv2x2(nn.Module):
     view by its block of the same kernel and sums, so no patch tensor is written; it measured
     slower than "im2col" on an H200 and on the CPU (docs/performance.md), so "im2col" is the default.
     "direct" is one convolution op (cuDNN on a GPU), for GPUs: 1.16x im2col in PPO on an H100, 39x slower
-    on XLA:CPU, and vmapped over per-seed parameters it becomes the grouped convolution above."""
+    on XLA:CPU, and vmapped over per-seed parameters it becomes the grouped convolution above.
+    "rowcat" multiplies each pair of image rows, concatenated, by a banded matrix built from the same
+    kernel (`_DenseAsRowConv`): plain matmuls again, so it stays fast vmapped; in PPO 1.09x "direct"
+    on an H200, equal to it on an H100."""
 
     features: int
     dtype: jnp.dtype = jnp.float32
@@ -245,6 +282,8 @@ class Conv2x2(nn.Module):
     def __call__(self, x):
         if self.form == "direct":
             return _DenseAsConv(self.features, self.dtype, name="Dense_0")(x)
+        if self.form == "rowcat":
+            return _DenseAsRowConv(self.features, self.dtype, name="Dense_0")(x)
         views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
         if self.form == "shifted":
             return _ViewsDense(self.features, self.dtype, name="Dense_0")(views)
@@ -298,7 +337,7 @@ COMPUTE_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
 #: mission encodings (`PPOConfig.mission_encoding`); "auto" is each network's default
 MISSION_ENCODINGS = ("auto", "onehot", "embedding")
 #: how the image network's 2x2 convolutions are computed (`PPOConfig.conv`, Conv2x2.form)
-CONV_FORMS = ("im2col", "shifted", "direct")
+CONV_FORMS = ("im2col", "shifted", "direct", "rowcat")
 
 
 def network_for(obs_example: Mapping[str, jax.Array], num_actions: int,

@@ -76,7 +76,8 @@ class PPOConfig:
     mission_encoding: str = "auto"
     # the image network's 2x2 convolutions: "im2col" (one matmul over concatenated patches) or
     # "shifted" (a matmul per shifted view, summed; no patch tensor) or "direct" (one convolution op,
-    # cuDNN on a GPU: the fastest there, far slower on XLA:CPU; networks.Conv2x2); same parameters and function
+    # cuDNN on a GPU, far slower on XLA:CPU) or "rowcat" (each pair of image rows times a banded matrix:
+    # the fastest on a GPU; networks.Conv2x2); same parameters and function
     conv: str = "im2col"
 
     @property

@@ -33,9 +33,9 @@ def test_options_are_validated():
         bench.parse_opts(["workloads="])
     with pytest.raises(SystemExit, match="train_dtypes: unknown"):
         bench.parse_opts(["train_dtypes=float32,float16"])
-    with pytest.raises(SystemExit, match=r"train_convs: unknown \['fft'\]; valid: im2col, shifted, direct"):
+    with pytest.raises(SystemExit, match=r"train_convs: unknown \['fft'\]; valid: im2col, shifted, direct, rowcat"):
         bench.parse_opts(["train_convs=im2col,fft"])
-    with pytest.raises(SystemExit, match="train_convs: empty; valid: im2col, shifted, direct"):
+    with pytest.raises(SystemExit, match="train_convs: empty; valid: im2col, shifted, direct, rowcat"):
         bench.parse_opts(["train_convs="])
     with pytest.raises(SystemExit, match="train_trace must be"):
         bench.parse_opts(["train_trace=yes"])

@@ -1,5 +1,5 @@
-"""The image network's forms of its 2x2 convolutions (`PPOConfig.conv`): "shifted" and "direct"
-must be the same function with the same parameters as "im2col", and each must equal a 2x2 VALID
+"""The image network's forms of its 2x2 convolutions (`PPOConfig.conv`): "shifted", "direct" and
+"rowcat" must be the same function with the same parameters as "im2col", and each must equal a 2x2 VALID
 convolution computed here from its definition (a sum over the four kernel taps)."""
 
 import jax
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mrbt_jax import ppo
-from mrbt_jax.networks import Conv2x2, MiniGridActorCritic, network_for
+from mrbt_jax.networks import Conv2x2, MiniGridActorCritic, _row_band, network_for
 from tests.training.test_network_dtype import _minigrid_obs
 
 
@@ -35,7 +35,7 @@ def _is_patch(eqn):
 
 
 @pytest.mark.parametrize("channels", [3, 8, 13])  # "direct" pads 3 and 13 to multiples of 8
-@pytest.mark.parametrize("form", ["im2col", "shifted", "direct"])
+@pytest.mark.parametrize("form", ["im2col", "shifted", "direct", "rowcat"])
 def test_conv2x2_is_a_2x2_valid_convolution(form, channels):
     x = jax.random.normal(jax.random.key(0), (5, 7, 6, channels))
     conv = Conv2x2(4, form=form)
@@ -65,7 +65,7 @@ def test_conv2x2_is_a_2x2_valid_convolution(form, channels):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-4)
 
 
-@pytest.mark.parametrize("form", ["shifted", "direct"])
+@pytest.mark.parametrize("form", ["shifted", "direct", "rowcat"])
 def test_each_form_has_the_im2col_parameters_outputs_and_gradients(form):
     obs = _minigrid_obs(b=32)
     im2col, shifted = MiniGridActorCritic(7, conv="im2col"), MiniGridActorCritic(7, conv=form)
@@ -91,11 +91,12 @@ def test_each_form_has_the_im2col_parameters_outputs_and_gradients(form):
     assert n_conv == (3 if form == "direct" else 0)
 
 
-def test_direct_form_under_vmap_matches_im2col_per_seed():
+@pytest.mark.parametrize("form", ["direct", "rowcat"])
+def test_form_under_vmap_matches_im2col_per_seed(form):
     """Per-seed parameters (the trainer vmaps runs): the batched kernel must still pair with its own
     seed's inputs."""
     obs = _minigrid_obs(b=8)
-    im2col, direct = MiniGridActorCritic(7, conv="im2col"), MiniGridActorCritic(7, conv="direct")
+    im2col, direct = MiniGridActorCritic(7, conv="im2col"), MiniGridActorCritic(7, conv=form)
     keys = jax.random.split(jax.random.key(3), 3)
     params = jax.vmap(lambda k: im2col.init(k, obs))(keys)
     obs3 = jax.tree_util.tree_map(lambda a: jnp.stack([a, a[::-1], jnp.roll(a, 1, axis=0)]), obs)
@@ -105,7 +106,7 @@ def test_direct_form_under_vmap_matches_im2col_per_seed():
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("form", ["shifted", "direct"])
+@pytest.mark.parametrize("form", ["shifted", "direct", "rowcat"])
 def test_each_form_in_bfloat16_computes_in_bfloat16(form):
     obs = _minigrid_obs(b=16)
     net = MiniGridActorCritic(7, dtype=jnp.bfloat16, conv=form)
@@ -117,12 +118,37 @@ def test_each_form_in_bfloat16_computes_in_bfloat16(form):
     assert ops == {("bfloat16", "bfloat16")}
 
 
+@pytest.mark.parametrize("width, channels", [(7, 3), (6, 16), (2, 5)])
+def test_row_band_places_each_tap_by_definition(width, channels):
+    """band[dy][(x + dx) * c + ci, x * F + f] = kernel[dy, dx, ci, f], every other entry zero,
+    checked entry by entry against loops over the definition."""
+    features = 4
+    kernel = jax.random.normal(jax.random.key(4), (4 * channels, features))
+    band = np.asarray(_row_band(kernel, width))
+    assert band.shape == (2, width * channels, (width - 1) * features)
+    taps = np.asarray(kernel).reshape(2, 2, channels, features)
+    want = np.zeros_like(band)
+    for dy in (0, 1):
+        for x in range(width - 1):
+            for dx in (0, 1):
+                want[dy, (x + dx) * channels:(x + dx + 1) * channels, x * features:(x + 1) * features] = taps[dy, dx]
+    np.testing.assert_array_equal(band, want)
+    # the one matmul per row pair: no convolution op and no patch tensor
+    conv = Conv2x2(features, form="rowcat")
+    x = jax.random.normal(jax.random.key(5), (3, 4, width, channels))
+    params = conv.init(jax.random.key(1), x)
+    assert _primitive_count(lambda p: conv.apply(p, x), "conv_general_dilated", params) == 0
+    assert _primitive_count(lambda p: conv.apply(p, x), "concatenate", params, where=_is_patch) == 0
+
+
 def test_conv_is_validated_and_reaches_the_network():
-    with pytest.raises(ValueError, match="conv must be one of im2col, shifted, direct"):
+    with pytest.raises(ValueError, match="conv must be one of im2col, shifted, direct, rowcat"):
         ppo.make_config("fast", conv="winograd")
     with pytest.raises(ValueError, match="conv must be a string"):
         ppo.make_config("fast", conv=2)
     with pytest.raises(ValueError, match="conv 'fft'"):
         network_for(_minigrid_obs(), 7, conv="fft")
     assert network_for(_minigrid_obs(), 7, conv="shifted").conv == "shifted"
+    assert network_for(_minigrid_obs(), 7, conv="rowcat").conv == "rowcat"
+    assert ppo.make_config("fast", conv="rowcat").conv == "rowcat"
     assert ppo.make_config("fast").conv == "im2col"
