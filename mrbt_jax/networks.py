@@ -176,53 +176,36 @@ def _mission_features(tokens, vocab: int, encoding: str, dtype):
     return _MissionEmbedding(vocab, dtype=dtype)(tokens)
 
 
-class _ViewsDense(nn.Module):
-    """nn.Dense over the concatenation of `views` without building it: one matmul per view with
-    that view's rows of the kernel, summed. Same parameters (names, shapes, initialisers) as
-    nn.Dense(features) on the concatenated input, so either form loads the other's checkpoints."""
-
-    features: int
-    dtype: jnp.dtype = jnp.float32
-
-    @nn.compact
-    def __call__(self, views):
-        width = views[0].shape[-1]
-        kernel = self.param("kernel", nn.initializers.lecun_normal(), (len(views) * width, self.features),
-                            jnp.float32).astype(self.dtype)
-        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
-        out = sum(jnp.matmul(v.astype(self.dtype), kernel[i * width:(i + 1) * width]) for i, v in enumerate(views))
-        return out + bias
-
-
 #: cuDNN's bfloat16/float16 tensor-core convolutions want input channels in multiples of this
 _CHANNEL_MULTIPLE = 8
 
 
-class _DenseAsConv(nn.Module):
-    """nn.Dense(features)'s parameters over the concatenated 2x2 patch (rows: views (0,0), (0,1),
-    (1,0), (1,1), channels within), applied as one 2x2 VALID convolution: that row order is the
-    HWIO kernel flattened, so the kernel is a reshape and checkpoints load in every form.
+def _conv_im2col(x, kernel, bias):
+    """The four shifted views concatenated into one patch tensor, one matmul."""
+    views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
+    return jnp.matmul(jnp.concatenate(views, axis=-1), kernel) + bias
 
-    An input whose channels are not a multiple of 8 (the image's 3) is padded with zero channels,
-    and the kernel with zero rows, before the convolution: cuDNN's tensor-core kernels would pad
-    it in a pass of their own, where this padding fuses into the cast that writes the input."""
 
-    features: int
-    dtype: jnp.dtype = jnp.float32
+def _conv_shifted(x, kernel, bias):
+    """Each shifted view times its rows of the kernel, summed: no patch tensor is written."""
+    views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
+    c = x.shape[-1]
+    return sum(jnp.matmul(v, kernel[i * c:(i + 1) * c]) for i, v in enumerate(views)) + bias
 
-    @nn.compact
-    def __call__(self, x):
-        lead, (h, w, c) = x.shape[:-3], x.shape[-3:]
-        kernel = self.param("kernel", nn.initializers.lecun_normal(), (4 * c, self.features),
-                            jnp.float32).astype(self.dtype)
-        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
-        x, kernel = x.astype(self.dtype).reshape(-1, h, w, c), kernel.reshape(2, 2, c, self.features)
-        if c % _CHANNEL_MULTIPLE:
-            extra = _CHANNEL_MULTIPLE - c % _CHANNEL_MULTIPLE
-            x = jnp.pad(x, ((0, 0), (0, 0), (0, 0), (0, extra)))
-            kernel = jnp.pad(kernel, ((0, 0), (0, 0), (0, extra), (0, 0)))
-        out = jax.lax.conv_general_dilated(x, kernel, (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC"))
-        return out.reshape(*lead, h - 1, w - 1, self.features) + bias
+
+def _conv_direct(x, kernel, bias):
+    """One 2x2 VALID convolution op: the kernel's row order is the HWIO kernel flattened, so it is a
+    reshape. An input whose channels are not a multiple of 8 (the image's 3) is padded with zero
+    channels, and the kernel with zero rows: cuDNN's tensor-core kernels would pad it in a pass of
+    their own, where this padding fuses into the cast that writes the input."""
+    lead, (h, w, c) = x.shape[:-3], x.shape[-3:]
+    x, kernel = x.reshape(-1, h, w, c), kernel.reshape(2, 2, c, -1)
+    if c % _CHANNEL_MULTIPLE:
+        extra = _CHANNEL_MULTIPLE - c % _CHANNEL_MULTIPLE
+        x = jnp.pad(x, ((0, 0), (0, 0), (0, 0), (0, extra)))
+        kernel = jnp.pad(kernel, ((0, 0), (0, 0), (0, extra), (0, 0)))
+    out = jax.lax.conv_general_dilated(x, kernel, (1, 1), "VALID", dimension_numbers=("NHWC", "HWIO", "NHWC"))
+    return out.reshape(*lead, h - 1, w - 1, kernel.shape[-1]) + bias
 
 
 def _row_band(kernel, width: int):
@@ -237,42 +220,37 @@ def _row_band(kernel, width: int):
     return band.reshape(2, width * c, (width - 1) * features)
 
 
-class _DenseAsRowConv(nn.Module):
-    """nn.Dense(features)'s parameters over the 2x2 patch (as `_DenseAsConv`), applied to image rows:
-    each pair of adjacent rows, flattened and concatenated, times the two banded matrices of
-    `_row_band` stacked, gives one output row. The matrices are [2 x w x c, (w - 1) x features] (42 x 96,
-    192 x 160, 320 x 256 for the 7x7 view) where the patch matmul is [4 x c, features] (12 x 16 ...):
-    2.5-3.5x the multiply-adds, on shapes that fill a GPU's tensor cores (docs/performance.md)."""
+def _conv_rowcat(x, kernel, bias):
+    """Each pair of adjacent image rows, flattened and concatenated, times the two banded matrices
+    of `_row_band` stacked gives one output row: per layer one matmul of [2 x w x c, (w - 1) x F]
+    (42 x 96, 192 x 160, 320 x 256 for the 7x7 view) where the patch matmul is [4 x c, F] (12 x 16
+    ...), 2.5-3.5x the multiply-adds, on shapes that fill a GPU's tensor cores (docs/performance.md)."""
+    lead, (h, w, c) = x.shape[:-3], x.shape[-3:]
+    features = kernel.shape[-1]
+    band = _row_band(kernel, w).reshape(2 * w * c, (w - 1) * features)
+    x = x.reshape(-1, h, w * c)
+    out = jnp.matmul(jnp.concatenate([x[:, :-1], x[:, 1:]], axis=-1), band) + jnp.tile(bias, w - 1)
+    return out.reshape(*lead, h - 1, w - 1, features)
 
-    features: int
-    dtype: jnp.dtype = jnp.float32
 
-    @nn.compact
-    def __call__(self, x):
-        lead, (h, w, c) = x.shape[:-3], x.shape[-3:]
-        kernel = self.param("kernel", nn.initializers.lecun_normal(), (4 * c, self.features),
-                            jnp.float32).astype(self.dtype)
-        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32).astype(self.dtype)
-        band = _row_band(kernel, w).reshape(2 * w * c, (w - 1) * self.features)
-        x = x.astype(self.dtype).reshape(-1, h, w * c)
-        out = jnp.matmul(jnp.concatenate([x[:, :-1], x[:, 1:]], axis=-1), band) + jnp.tile(bias, w - 1)
-        return out.reshape(*lead, h - 1, w - 1, self.features)
+_CONVS = {"im2col": _conv_im2col, "shifted": _conv_shifted, "direct": _conv_direct, "rowcat": _conv_rowcat}
 
 
 class Conv2x2(nn.Module):
-    """A 2x2 VALID convolution as matmuls over the 4 shifted views of its input.
+    """A 2x2 VALID convolution with nn.Dense(features)'s parameters over the concatenated 2x2 patch
+    (module "Dense_0", kernel rows: views (0,0), (0,1), (1,0), (1,1), channels within), so every
+    form below takes the same parameters and loads the others' checkpoints.
 
-    Same function class as nn.Conv(features, (2, 2), padding="VALID"), but it lowers to plain
-    matmuls: vmapping nn.Conv over per-seed parameters turns it into a grouped convolution, which
-    XLA:CPU runs ~10x slower; a batched matmul stays fast on every backend. `form` "im2col"
-    concatenates the views into one patch tensor and multiplies once; "shifted" multiplies each
-    view by its block of the same kernel and sums, so no patch tensor is written; it measured
-    slower than "im2col" on an H200 and on the CPU (docs/performance.md), so "im2col" is the default.
-    "direct" is one convolution op (cuDNN on a GPU), for GPUs: 1.16x im2col in PPO on an H100, 39x slower
-    on XLA:CPU, and vmapped over per-seed parameters it becomes the grouped convolution above.
-    "rowcat" multiplies each pair of image rows, concatenated, by a banded matrix built from the same
-    kernel (`_DenseAsRowConv`): plain matmuls again, so it stays fast vmapped; in PPO 1.09x "direct"
-    on an H200, equal to it on an H100."""
+    Same function class as nn.Conv(features, (2, 2), padding="VALID"), but vmapping nn.Conv over
+    per-seed parameters turns it into a grouped convolution, which XLA:CPU runs ~10x slower; a
+    batched matmul stays fast on every backend. `form` "im2col" (the default) concatenates the views
+    into one patch tensor and multiplies once; "shifted" multiplies each view by its block of the
+    kernel and sums, so no patch tensor is written (slower than "im2col" on an H200 and on the CPU);
+    "direct" is one convolution op (cuDNN on a GPU): 1.16x im2col in PPO on an H100, 39x slower on
+    XLA:CPU, and vmapped over per-seed parameters it becomes the grouped convolution above;
+    "rowcat" multiplies each pair of image rows, concatenated, by a banded matrix built from the
+    kernel: plain matmuls again, 1.09x "direct" in PPO on an H200, equal to it on an H100, 0.56-0.69x
+    im2col on the CPU (docs/performance.md)."""
 
     features: int
     dtype: jnp.dtype = jnp.float32
@@ -280,14 +258,8 @@ class Conv2x2(nn.Module):
 
     @nn.compact
     def __call__(self, x):
-        if self.form == "direct":
-            return _DenseAsConv(self.features, self.dtype, name="Dense_0")(x)
-        if self.form == "rowcat":
-            return _DenseAsRowConv(self.features, self.dtype, name="Dense_0")(x)
-        views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
-        if self.form == "shifted":
-            return _ViewsDense(self.features, self.dtype, name="Dense_0")(views)
-        return nn.Dense(self.features, dtype=self.dtype, name="Dense_0")(jnp.concatenate(views, axis=-1))
+        kernel, bias = _DenseParams(self.features, nn.initializers.lecun_normal(), name="Dense_0")(4 * x.shape[-1])
+        return _CONVS[self.form](x.astype(self.dtype), kernel.astype(self.dtype), bias.astype(self.dtype))
 
 
 class MiniGridActorCritic(nn.Module):
@@ -337,7 +309,7 @@ COMPUTE_DTYPES = {"float32": jnp.float32, "bfloat16": jnp.bfloat16}
 #: mission encodings (`PPOConfig.mission_encoding`); "auto" is each network's default
 MISSION_ENCODINGS = ("auto", "onehot", "embedding")
 #: how the image network's 2x2 convolutions are computed (`PPOConfig.conv`, Conv2x2.form)
-CONV_FORMS = ("im2col", "shifted", "direct", "rowcat")
+CONV_FORMS = tuple(_CONVS)
 
 
 def network_for(obs_example: Mapping[str, jax.Array], num_actions: int,
