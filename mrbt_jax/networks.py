@@ -119,10 +119,9 @@ def _actor_critic_heads(parts, hidden: int, num_actions: int, dtype):
 
 def one_hot(ids, n: int, dtype):
     """jax.nn.one_hot(ids, n, dtype=dtype): zeros for an id outside [0, n). The class ids pass
-    through an optimization barrier so that XLA compares against a broadcast [n] vector, which it
-    can fuse into the matmul reading the one-hot, instead of folding them into a full-size iota that
-    it writes out (s32[2^20, 18, 64] per PPO minibatch for LockedRoom's mission: 11 % of a
-    minibatch gradient's time on an H100, docs/performance.md)."""
+    through an optimization barrier so that XLA compares against a broadcast [n] vector instead of
+    folding them into a full-size iota that it writes out (s32[2^20, 18, 64] per PPO minibatch for
+    LockedRoom's mission: 11 % of a minibatch gradient's time on an H100, docs/performance.md)."""
     classes = jax.lax.optimization_barrier(jnp.arange(n, dtype=jnp.asarray(ids).dtype))
     return (ids[..., None] == classes).astype(dtype)
 
@@ -180,17 +179,20 @@ def _mission_features(tokens, vocab: int, encoding: str, dtype):
 _CHANNEL_MULTIPLE = 8
 
 
+def _patch_views(x):
+    """The four shifted views of a 2x2 patch, in the kernel's row order: (0,0), (0,1), (1,0), (1,1)."""
+    return [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
+
+
 def _conv_im2col(x, kernel, bias):
     """The four shifted views concatenated into one patch tensor, one matmul."""
-    views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
-    return jnp.matmul(jnp.concatenate(views, axis=-1), kernel) + bias
+    return jnp.matmul(jnp.concatenate(_patch_views(x), axis=-1), kernel) + bias
 
 
 def _conv_shifted(x, kernel, bias):
     """Each shifted view times its rows of the kernel, summed: no patch tensor is written."""
-    views = [x[..., :-1, :-1, :], x[..., :-1, 1:, :], x[..., 1:, :-1, :], x[..., 1:, 1:, :]]
     c = x.shape[-1]
-    return sum(jnp.matmul(v, kernel[i * c:(i + 1) * c]) for i, v in enumerate(views)) + bias
+    return sum(jnp.matmul(v, kernel[i * c:(i + 1) * c]) for i, v in enumerate(_patch_views(x))) + bias
 
 
 def _conv_direct(x, kernel, bias):

@@ -77,7 +77,7 @@ class PPOConfig:
     # the image network's 2x2 convolutions: "im2col" (one matmul over concatenated patches) or
     # "shifted" (a matmul per shifted view, summed; no patch tensor) or "direct" (one convolution op,
     # cuDNN on a GPU, far slower on XLA:CPU) or "rowcat" (each pair of image rows times a banded matrix:
-    # the fastest on a GPU; networks.Conv2x2); same parameters and function
+    # 1.09x "direct" on an H200, equal on an H100; networks.Conv2x2); same parameters and function
     conv: str = "im2col"
 
     @property
