@@ -23,6 +23,17 @@ def is_reset_chunk(x) -> bool:
 #: episodes last 64+ steps on average, more passes (each as cheap) when they are shorter
 AUTO_RESET_CHUNK_DIVISOR = 64
 
+#: On a GPU, `reset_chunk="auto"` resets every env every step in groups of at most this many envs:
+#: there a step is bound by its count of kernels, and the compaction and its loop add more than the
+#: resets they skip cost (docs/performance.md, "Auto-reset that resets only the finished envs").
+AUTO_RESET_ALL_MAX_ENVS_GPU = 4096
+
+
+def auto_resets_every_env(num_envs: int, backend: str) -> bool:
+    """Whether `reset_chunk="auto"` resets every env every step for a group of num_envs envs on
+    `backend` (jax.default_backend()'s name): on a GPU up to AUTO_RESET_ALL_MAX_ENVS_GPU envs."""
+    return backend == "gpu" and num_envs <= AUTO_RESET_ALL_MAX_ENVS_GPU
+
 
 class AutoReset:
     """Resets an episode as soon as it ends (terminated or truncated).
@@ -41,8 +52,10 @@ class AutoReset:
     ``batch_step`` is bit-identical to the vmapped ``step`` for every chunk size: each new
     episode is a fresh, independent sample of the reset distribution, reproducible from the key.
 
-    reset_chunk: "auto" (max(1, ceil(group size / AUTO_RESET_CHUNK_DIVISOR))), a positive int, or
-    None (``batch_step`` is the plain vmap of ``step``: a full reset per env per step).
+    reset_chunk: "auto" (max(1, ceil(group size / AUTO_RESET_CHUNK_DIVISOR)), except on a GPU for
+    groups of at most AUTO_RESET_ALL_MAX_ENVS_GPU envs, where it is None), a positive int, or None
+    (``batch_step`` is the plain vmap of ``step``: a full reset per env per step). Every choice
+    gives the same results; only the speed differs.
     reset_groups: split the batch into this many groups of consecutive envs and compact the
     finished envs within each group (vmapped over groups). With the envs sharded over D devices
     (mrbt_jax.sharding's "data" axis) pass D, so that each device compacts and resets its own
@@ -95,6 +108,12 @@ class AutoReset:
         env's first episode matters (evaluation), it equals ``step`` until that episode ends."""
         return self.env.step(jax.random.split(key)[0], state, action, params)
 
+    def resets_every_env(self, num_envs: int) -> bool:
+        """Whether ``batch_step`` over num_envs envs is the plain vmap of ``step`` (static)."""
+        if self.reset_chunk == "auto":
+            return auto_resets_every_env(num_envs // self.reset_groups, jax.default_backend())
+        return self.reset_chunk is None
+
     def chunk_size(self, num_envs: int) -> int:
         """Envs reset per loop pass of ``batch_step`` for a group of num_envs (static)."""
         if self.reset_chunk is None:
@@ -106,12 +125,12 @@ class AutoReset:
     def batch_step(self, keys, states, actions, params):
         """``jax.vmap(self.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)``, bit for
         bit, resetting only the envs whose episode ended (see the class docstring)."""
-        if self.reset_chunk is None:
-            return jax.vmap(self.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
         n = keys.shape[0]
         g = self.reset_groups
-        if n % g:
+        if self.reset_chunk is not None and n % g:
             raise ValueError(f"AutoReset(reset_groups={g}) needs a batch that splits into {g} groups, got {n} envs")
+        if self.resets_every_env(n):
+            return jax.vmap(self.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
         split = jax.vmap(jax.random.split)(keys)  # the per-env (k_step, k_reset) of `step`
         k_step, k_reset = split[:, 0], split[:, 1]
         obs, states, reward, terminated, truncated, info = jax.vmap(self.env.step, in_axes=(0, 0, 0, None))(

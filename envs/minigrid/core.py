@@ -80,6 +80,37 @@ class ActionOutcome:
     entered_lava: jax.Array    # bool
     toggled_door: jax.Array    # bool: toggle applied to a door
     door_state_after: jax.Array  # int32: the faced door's state after the action
+    front_write: "CellWrite"   # the faced cell's new value (in `state.grid` unless apply_action(write=False))
+
+
+@struct.dataclass
+class CellWrite:
+    """One cell's new value: pos int32[2] (x, y), inside the grid; cell uint8[5]."""
+
+    pos: jax.Array
+    cell: jax.Array
+
+
+def read_cell(grid, y, x, pending: "CellWrite | None" = None):
+    """grid[y, x] as it reads once `pending` is written (y, x may be arrays of one shape)."""
+    value = grid[y, x]
+    if pending is None:
+        return value
+    hit = (y == pending.pos[1]) & (x == pending.pos[0])
+    return jnp.where(hit[..., None], pending.cell, value)
+
+
+def write_cells(grid, writes):
+    """grid with the CellWrites applied in order (a later one wins on the same cell), as one
+    scatter: each scatter is a kernel of its own on a GPU, so the step writes its cells together."""
+    cells = [w.cell for w in writes]
+    for i in range(len(writes)):  # equal values where two writes meet, so the scatter's order cannot matter
+        for later in writes[i + 1:]:
+            same = (writes[i].pos[0] == later.pos[0]) & (writes[i].pos[1] == later.pos[1])
+            cells[i] = jnp.where(same, later.cell, cells[i])
+    xs = jnp.stack([w.pos[0] for w in writes])
+    ys = jnp.stack([w.pos[1] for w in writes])
+    return grid.at[ys, xs].set(jnp.stack(cells).astype(grid.dtype))
 
 
 #: the cell types the labelling reports, hence the cells `MiniGridState.objects` indexes
@@ -103,14 +134,33 @@ def reindexed(state: "MiniGridState") -> "MiniGridState":
     return state.replace(objects=object_cells(state.grid, state.objects.shape[0]))
 
 
+def _first_true(mask):
+    """bool[K]: True at the first True entry of mask bool[K] only. Unrolled over the (static, small)
+    K so that it fuses with what surrounds it; an argmax is a reduction, a kernel of its own on a GPU."""
+    before = jnp.zeros_like(mask[0])
+    first = []
+    for i in range(mask.shape[0]):
+        first.append(mask[i] & ~before)
+        before = before | mask[i]
+    return jnp.stack(first)
+
+
+def _first_index(mask):
+    """int32: the index of mask bool[K]'s first True entry, 0 when none (argmax's answer), unrolled
+    as `_first_true`."""
+    index = jnp.int32(0)
+    for i in range(mask.shape[0] - 1, -1, -1):
+        index = jnp.where(mask[i], jnp.int32(i), index)
+    return index
+
+
 def _written(objects, index, cell_type):
     """`objects` after cell `index` was overwritten by a cell of `cell_type`."""
     cleared = jnp.where(objects == index, -1, objects)
     # the cell left the grid or was rewritten in place: either way it now takes the first free
     # entry iff it holds an object. One exists: an object appears only where one left (pickup then
     # drop, a box replaced by its contents), so the count never exceeds the generator's.
-    free = jnp.argmax(cleared < 0)
-    return jnp.where(is_object(cell_type), cleared.at[free].set(index), cleared)
+    return jnp.where(is_object(cell_type) & _first_true(cleared < 0), index, cleared)
 
 
 def front_pos(agent_pos, agent_dir):
@@ -130,8 +180,10 @@ def can_pickup(c, boxes_pickable: bool):
     return ok
 
 
-def apply_action(state: MiniGridState, action, boxes_pickable: bool) -> ActionOutcome:
-    """minigrid's action rules, without step counting, reward or termination."""
+def apply_action(state: MiniGridState, action, boxes_pickable: bool, write: bool = True) -> ActionOutcome:
+    """minigrid's action rules, without step counting, reward or termination. With write=False the
+    faced cell's new value is left out of `state.grid` (everything else is updated) and only
+    returned as `front_write`, for `stochastic_drop(pending=...)` to write both cells at once."""
     action = jnp.asarray(action, jnp.int32)
     grid = state.grid
     h, w = grid.shape[:2]
@@ -168,7 +220,9 @@ def apply_action(state: MiniGridState, action, boxes_pickable: bool) -> ActionOu
                                    jnp.where(toggled_door, door_cell,
                                              jnp.where(opened_box, box_contents, c))))
     new_carrying = jnp.where(picked, c, jnp.where(dropped, empty, state.carrying))
-    grid = grid.at[fy, fx].set(new_cell)
+    front_write = CellWrite(pos=jnp.stack([fx, fy]), cell=new_cell)
+    if write:
+        grid = write_cells(grid, [front_write])
     objects = _written(state.objects, fy * w + fx, new_cell[TYPE])
 
     new_state = state.replace(grid=grid, agent_pos=new_pos, agent_dir=new_dir, carrying=new_carrying,
@@ -179,28 +233,31 @@ def apply_action(state: MiniGridState, action, boxes_pickable: bool) -> ActionOu
         entered_lava=is_forward & (ctype == LAVA),
         toggled_door=toggled_door,
         door_state_after=jnp.where(toggled_door, toggled_state, door_state),
+        front_write=front_write,
     )
 
 
-#: neighbour order of the stochastic drop (east, south, west, north)
-def stochastic_drop(state: MiniGridState, action, draw, drop_prob) -> tuple[MiniGridState, jax.Array]:
+def stochastic_drop(state: MiniGridState, action, draw, drop_prob,
+                    pending: CellWrite | None = None) -> tuple[MiniGridState, jax.Array]:
     """The original's stochastic rule (docs/reference.md "MiniGrid"): after a step in which the
     agent carries an object and the action was not toggle, with probability `drop_prob`
     (draw < drop_prob, draw ~ U[0,1)) the object is dropped into the first empty neighbouring
     cell in east, south, west, north order; if no neighbour is empty the object stays carried.
-    Returns (state, dropped)."""
+    `pending`: a write not yet in state.grid (`apply_action(write=False)`'s front_write); the
+    rule reads the grid as if it were written, and the returned grid has both. Returns (state, dropped)."""
     grid = state.grid
     h, w = grid.shape[:2]
     nbrs = state.agent_pos[None, :] + jnp.asarray(DIR_TO_VEC)  # [4, 2] in E, S, W, N order
     nx = jnp.clip(nbrs[:, 0], 0, w - 1)
     ny = jnp.clip(nbrs[:, 1], 0, h - 1)
-    free = grid[ny, nx, TYPE] == EMPTY
-    first = jnp.argmax(free)
+    free = read_cell(grid, ny, nx, pending)[:, TYPE] == EMPTY
+    first = _first_index(free)
     eligible = (state.carrying[TYPE] != EMPTY) & (jnp.asarray(action) != TOGGLE)
-    dropped = eligible & (draw < drop_prob) & jnp.any(free)
+    dropped = eligible & (draw < drop_prob) & (free[0] | free[1] | free[2] | free[3])
     x, y = nx[first], ny[first]
-    new_cell = jnp.where(dropped, state.carrying, grid[y, x])
-    grid = grid.at[y, x].set(new_cell)
+    new_cell = jnp.where(dropped, state.carrying, read_cell(grid, y, x, pending))
+    drop_write = CellWrite(pos=jnp.stack([x, y]), cell=new_cell)
+    grid = write_cells(grid, [drop_write] if pending is None else [pending, drop_write])
     objects = _written(state.objects, y * w + x, new_cell[TYPE])
     carrying = jnp.where(dropped, jnp.asarray(EMPTY_CELL), state.carrying)
     return state.replace(grid=grid, carrying=carrying, objects=objects), dropped

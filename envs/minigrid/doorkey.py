@@ -15,9 +15,9 @@ import jax
 import jax.numpy as jnp
 
 from envs.minigrid.constants import DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, WALL_CELL, YELLOW, cell
-from envs.minigrid.core import MiniGridState, object_cells
+from envs.minigrid.core import MiniGridState
 from envs.minigrid.env import MiniGridEnv
-from envs.minigrid.sampling import set_cell, walled_grid
+from envs.minigrid.sampling import set_cell, uniform_ints, walled_grid
 from envs.minigrid.schema import ACTIONS, AT_GOAL, DOORKEY, minigrid_schema
 from mrbt_jax.schema import TaskSpace, get_task_space, register_task_space
 
@@ -55,25 +55,22 @@ class DoorKey(MiniGridEnv):
 
     def generate(self, key) -> MiniGridState:
         n = self.size
-        k_split, k_agent, k_dir, k_door, k_key = jax.random.split(key, 5)
-        split = jax.random.randint(k_split, (), 2, n - 2)
-        xs = jnp.arange(n)[None, :]
-        grid = jnp.where((xs == split)[..., None], jnp.asarray(WALL_CELL), jnp.asarray(self._base))
+        # two draws (envs/minigrid/sampling.py says why so few): the second's bounds depend on the split
+        k_layout, k_cells = jax.random.split(key)
+        split, agent_dir, door_y = uniform_ints(k_layout, (n - 4, 4, n - 3)) + jnp.array([2, 0, 1], jnp.int32)
         # left of the split, the free cells are exactly x in [1, split-1], y in [1, n-2]: sample the
         # agent uniformly there, then the key uniformly among the same cells minus the agent's
         width, height = split - 1, n - 2
-        a = jax.random.randint(k_agent, (), 0, width * height)
-        agent_pos = jnp.stack([1 + a % width, 1 + a // width]).astype(jnp.int32)
-        agent_dir = jax.random.randint(k_dir, (), 0, 4)
-        door_y = jax.random.randint(k_door, (), 1, n - 2)
-        grid = set_cell(grid, jnp.stack([split, door_y]), cell(DOOR, YELLOW, LOCKED))
-        k = jax.random.randint(k_key, (), 0, width * height - 1)
+        a, k = uniform_ints(k_cells, (width * height, width * height - 1))
         k = k + (k >= a)  # skip the agent's cell
-        key_pos = jnp.stack([1 + k % width, 1 + k // width]).astype(jnp.int32)
+        agent_pos = jnp.stack([1 + a % width, 1 + a // width])
+        key_pos = jnp.stack([1 + k % width, 1 + k // width])
+        xs = jnp.arange(n)[None, :]
+        grid = jnp.where((xs == split)[..., None], jnp.asarray(WALL_CELL), jnp.asarray(self._base))
+        grid = set_cell(grid, jnp.stack([split, door_y]), cell(DOOR, YELLOW, LOCKED))
         grid = set_cell(grid, key_pos, cell(KEY, YELLOW))
         task_vars = jnp.zeros((0,), jnp.int32)
-        return MiniGridState(grid=grid, agent_pos=agent_pos.astype(jnp.int32),
-                             agent_dir=agent_dir.astype(jnp.int32), carrying=jnp.asarray(EMPTY_CELL),
+        objects = jnp.stack([door_y * n + split, key_pos[1] * n + key_pos[0], jnp.int32((n - 2) * n + n - 2)])
+        return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=agent_dir, carrying=jnp.asarray(EMPTY_CELL),
                              step_count=jnp.int32(0), task_vars=task_vars,
-                             mission=self.codec.encode_vars(task_vars),
-                             objects=object_cells(grid, self.max_objects))
+                             mission=self.codec.encode_vars(task_vars), objects=objects.astype(jnp.int32))

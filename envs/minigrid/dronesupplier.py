@@ -22,10 +22,10 @@ from envs.minigrid.constants import (
     WALL_CELL,
     cell,
 )
-from envs.minigrid.core import MiniGridState, object_cells
+from envs.minigrid.core import MiniGridState
 from envs.minigrid.dronesupplier_layout import load_layout
 from envs.minigrid.env import MiniGridEnv
-from envs.minigrid.sampling import free_cells, sample_cell, walled_grid
+from envs.minigrid.sampling import free_cells, permutation, sample_cell, set_cell, uniform_ints, walled_grid
 from envs.minigrid.schema import DRONESUPPLIER
 
 
@@ -47,29 +47,32 @@ class DroneSupplier(MiniGridEnv):
         self._base = base
         self._boxes = np.array(lay.box_cells, np.int32)
         self._box_colors = np.array(lay.box_colors, np.int32)
+        self._box_index = (self._boxes[:, 1] * lay.size + self._boxes[:, 0]).astype(np.int32)
         super().__init__(stochastic=stochastic, max_steps=max_steps)
 
     def generate(self, key) -> MiniGridState:
         lay = self.layout
         n = len(lay.door_rects)
-        k_region, k_perm, k_doors = jax.random.split(key, 3)
-        region = jax.random.randint(k_region, (), 0, n)
-        colors = jax.random.permutation(k_perm, 6).astype(jnp.int32)  # door colour of each region
+        k_choice, k_doors = jax.random.split(key)
+        region, perm = uniform_ints(k_choice, (n, 720))
+        colors = permutation(perm, 6)  # door colour of each region
         agent_pos = jnp.asarray(lay.agent_pos, jnp.int32)
         grid = jnp.asarray(self._base)
         free = free_cells(grid, agent_pos)
+        door_cells = []
         for i, (x0, y0, x1, y1) in enumerate(lay.door_rects):  # disjoint rectangles: order does not matter
             # sample inside the (static) rectangle only, then shift to grid coordinates
             local = sample_cell(jax.random.fold_in(k_doors, i), free[y0:y1, x0:x1])
             pos = local + jnp.array([x0, y0], jnp.int32)
             door = jnp.asarray(EMPTY_CELL).at[TYPE].set(DOOR).at[COLOR].set(colors[i].astype(jnp.uint8))
             door = door.at[STATE].set(jnp.where(region == i, LOCKED, CLOSED).astype(jnp.uint8))
-            grid = grid.at[pos[1], pos[0]].set(door)
+            grid = set_cell(grid, pos, door)
+            door_cells.append(pos[1] * lay.size + pos[0])
         box = jnp.asarray(self._boxes)[region]
-        grid = grid.at[box[1], box[0], CONTENT_TYPE].set(jnp.uint8(KEY))
-        grid = grid.at[box[1], box[0], CONTENT_COLOR].set(colors[region].astype(jnp.uint8))
+        box_cell = grid[box[1], box[0]].at[CONTENT_TYPE].set(jnp.uint8(KEY))
+        grid = set_cell(grid, box, box_cell.at[CONTENT_COLOR].set(colors[region].astype(jnp.uint8)))
         task_vars = jnp.stack([jnp.asarray(self._box_colors)[region], colors[region], colors[region]]).astype(jnp.int32)
+        objects = jnp.concatenate([jnp.stack(door_cells), jnp.asarray(self._box_index)])
         return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=jnp.int32(lay.agent_dir),
                              carrying=jnp.asarray(EMPTY_CELL), step_count=jnp.int32(0), task_vars=task_vars,
-                             mission=self.codec.encode_vars(task_vars),
-                             objects=object_cells(grid, self.max_objects))
+                             mission=self.codec.encode_vars(task_vars), objects=objects.astype(jnp.int32))

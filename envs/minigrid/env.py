@@ -103,9 +103,9 @@ class MiniGridEnv:
     def step_with_draw(self, state, action, params, draw):
         """`step` with the stochastic drop's U[0,1) draw given explicitly (tests inject it)."""
         params = self.default_params if params is None else params
-        out = apply_action(state, action, self.boxes_pickable)
-        new = out.state
-        new, dropped = stochastic_drop(new, action, draw, params.drop_prob)
+        # the faced cell and the drop's cell are written by one scatter (envs/minigrid/core.py)
+        out = apply_action(state, action, self.boxes_pickable, write=False)
+        new, dropped = stochastic_drop(out.state, action, draw, params.drop_prob, pending=out.front_write)
         step_count = state.step_count + 1
         new = new.replace(step_count=step_count)
         if self.success_rule == "goal":

@@ -11,14 +11,13 @@ Task variables: key_color = door_color = the locked room's colour, room_color = 
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.minigrid.constants import CLOSED, COLOR, DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, STATE, TYPE, WALL_CELL
-from envs.minigrid.core import MiniGridState, object_cells
+from envs.minigrid.constants import CLOSED, COLOR, DOOR, EMPTY_CELL, GOAL_CELL, KEY, LOCKED, TYPE, WALL_CELL
+from envs.minigrid.core import MiniGridState
 from envs.minigrid.env import MiniGridEnv
-from envs.minigrid.sampling import set_cell
+from envs.minigrid.sampling import permutation, set_cell, uniform_ints
 from envs.minigrid.schema import LOCKEDROOM
 
 SIZE = 19
@@ -52,42 +51,39 @@ class LockedRoom(MiniGridEnv):
         self._base, self._tops, self._doors, (self._lwall, self._rwall) = room_layout(SIZE)
         # interior of a room of size (lwall + 1, size // 3 + 1): minigrid's rand_pos bounds
         self._room_w, self._room_h = self._lwall + 1, SIZE // 3 + 1
+        self._door_room = np.full((SIZE, SIZE), -1, np.int32)
+        self._door_room[self._doors[:, 1], self._doors[:, 0]] = np.arange(6)
+        self._door_index = (self._doors[:, 1] * SIZE + self._doors[:, 0]).astype(np.int32)  # the objects' first six
         super().__init__(stochastic=stochastic, max_steps=max_steps)
 
-    def _interior_cell(self, key, room):
-        """Uniform cell of a room's interior (minigrid's rand_pos bounds: x in [top+1, top+w-1),
-        y in [top+1, top+h-1)). Every interior cell is free when it is drawn (the goal and the key
-        lie in different rooms), so no rejection is needed."""
-        top = jnp.asarray(self._tops)[room]
-        kx, ky = jax.random.split(key)
-        return jnp.stack([top[0] + 1 + jax.random.randint(kx, (), 0, self._room_w - 2),
-                          top[1] + 1 + jax.random.randint(ky, (), 0, self._room_h - 2)]).astype(jnp.int32)
-
     def generate(self, key) -> MiniGridState:
-        k_locked, k_goal, k_perm, k_room, k_key, k_agent, k_dir = jax.random.split(key, 7)
-        locked = jax.random.randint(k_locked, (), 0, 6)
-        goal_pos = self._interior_cell(k_goal, locked)
-        colors = jax.random.permutation(k_perm, 6).astype(jnp.int32)  # colour of room i's door
-        doors = jnp.asarray(self._doors)
-        grid = jnp.asarray(self._base)
-        door_cells = jnp.zeros((6, len(EMPTY_CELL)), jnp.uint8).at[:, TYPE].set(DOOR)
-        door_cells = door_cells.at[:, COLOR].set(colors.astype(jnp.uint8))
-        door_cells = door_cells.at[:, STATE].set(jnp.where(jnp.arange(6) == locked, LOCKED, CLOSED).astype(jnp.uint8))
-        door_cells = door_cells.at[:, 3].set(EMPTY_CELL[3])
-        grid = grid.at[doors[:, 1], doors[:, 0]].set(door_cells)
-        grid = set_cell(grid, goal_pos, GOAL_CELL)
-        k = jax.random.randint(k_room, (), 0, 5)
+        # every choice from one draw (envs/minigrid/sampling.py says why): the locked room, the
+        # goal's offset in it, the door colours' permutation, the key room among the other five,
+        # the key's offset in it, the agent's hallway cell and its direction
+        room_x, room_y, hall_x = self._room_w - 2, self._room_h - 2, self._rwall - self._lwall - 1
+        (locked, goal_dx, goal_dy, perm, k, key_dx, key_dy, agent_dx, agent_dy, agent_dir) = uniform_ints(
+            key, (6, room_x, room_y, 720, 5, room_x, room_y, hall_x, SIZE - 2, 4))
+        tops = jnp.asarray(self._tops)
+        # minigrid's rand_pos bounds for a room's interior: x in [top+1, top+w-1), y in [top+1, top+h-1);
+        # the goal and the key lie in different rooms, so every interior cell is free when drawn
+        goal_pos = tops[locked] + 1 + jnp.stack([goal_dx, goal_dy])
         key_room = k + (k >= locked)  # uniform among the other five rooms
-        key_pos = self._interior_cell(k_key, key_room)
+        key_pos = tops[key_room] + 1 + jnp.stack([key_dx, key_dy])
+        colors = permutation(perm, 6)  # colour of room i's door (minigrid: each drawn from those left)
+        room = jnp.asarray(self._door_room)  # [y, x] -> the room whose door it is, -1 elsewhere
+        r = jnp.maximum(room, 0)
+        door = jnp.stack([jnp.full_like(r, DOOR), colors[r], jnp.where(r == locked, LOCKED, CLOSED),
+                          jnp.full_like(r, EMPTY_CELL[3]), jnp.zeros_like(r)], axis=-1).astype(jnp.uint8)
+        grid = jnp.where((room >= 0)[..., None], door, jnp.asarray(self._base))
+        grid = set_cell(grid, goal_pos, GOAL_CELL)
         key_cell = jnp.asarray(EMPTY_CELL).at[TYPE].set(KEY).at[COLOR].set(colors[locked].astype(jnp.uint8))
         grid = set_cell(grid, key_pos, key_cell)
         # the hallway's free cells are exactly x in (lwall, rwall), y in [1, size-2]: the doors sit in
         # the hallway walls, nothing is placed inside it
-        ka, kb = jax.random.split(k_agent)
-        agent_pos = jnp.stack([self._lwall + 1 + jax.random.randint(ka, (), 0, self._rwall - self._lwall - 1),
-                               1 + jax.random.randint(kb, (), 0, SIZE - 2)]).astype(jnp.int32)
-        agent_dir = jax.random.randint(k_dir, (), 0, 4).astype(jnp.int32)
-        task_vars = jnp.stack([colors[locked], colors[key_room], colors[locked]]).astype(jnp.int32)
+        agent_pos = jnp.stack([self._lwall + 1 + agent_dx, 1 + agent_dy])
+        task_vars = jnp.stack([colors[locked], colors[key_room], colors[locked]])
+        objects = jnp.concatenate([jnp.asarray(self._door_index), jnp.stack([goal_pos[1] * SIZE + goal_pos[0],
+                                                                             key_pos[1] * SIZE + key_pos[0]])])
         return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=agent_dir, carrying=jnp.asarray(EMPTY_CELL),
                              step_count=jnp.int32(0), task_vars=task_vars, mission=self.codec.encode_vars(task_vars),
-                             objects=object_cells(grid, self.max_objects))
+                             objects=objects.astype(jnp.int32))

@@ -49,14 +49,20 @@ class MissionCodec:
         self._slots = np.array(slots, np.int32)
         self._slot_vars = np.array(slot_vars, np.int32)
         self._color_ids = np.array([self._ids[c] for c in COLORS], np.int32)
+        # per position: whether it is a slot, and which task variable fills it (0 elsewhere)
+        self._is_slot = np.zeros(len(base), bool)
+        self._is_slot[self._slots] = True
+        self._position_var = np.zeros(len(base), np.int32)
+        self._position_var[self._slots] = self._slot_vars
 
     def encode_vars(self, task_vars):
         """Jittable: int32[V] colour indices -> int32[L] word ids."""
         base = jnp.asarray(self._base)
         if len(self._slots) == 0:
             return base
-        words = jnp.asarray(self._color_ids)[jnp.asarray(task_vars)[jnp.asarray(self._slot_vars)]]
-        return base.at[jnp.asarray(self._slots)].set(words)
+        # a gather and a select, which fuse (a scatter into base would be a kernel of its own)
+        words = jnp.asarray(self._color_ids)[jnp.asarray(task_vars)[jnp.asarray(self._position_var)]]
+        return jnp.where(jnp.asarray(self._is_slot), words, base)
 
     def parse_vars(self, text: str) -> np.ndarray:
         """Mission text (as minigrid writes it) -> int32[V] task variables; raises on mismatch."""

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from scipy.stats import chi2_contingency
 
+import mrbt_jax.autoreset as autoreset_module
 from envs.minigrid.constants import COLOR, DOOR, GOAL, KEY, LOCKED, STATE, TYPE
 from envs.minigrid.doorkey import DoorKey
 from envs.minigrid.lockedroom import LockedRoom
-from mrbt_jax.autoreset import AutoReset, batch_step_of
+from mrbt_jax.autoreset import AUTO_RESET_ALL_MAX_ENVS_GPU, AutoReset, auto_resets_every_env, batch_step_of
 from mrbt_jax.wrappers import MRBTWrapper
 from tests.training.toy_envs import TRACE_SPEC, TraceEnv
 
@@ -127,6 +128,38 @@ def test_groups_must_divide_the_batch():
     _, state = desynchronised_reset(env, jax.random.key(0), 3, len(TRACE) - 1, field="t")
     with pytest.raises(ValueError, match="splits into 2 groups, got 3 envs"):
         env.batch_step(jax.random.split(jax.random.key(1), 3), state, jnp.zeros(3, jnp.int32), None)
+
+
+def test_auto_resets_every_env_only_on_a_gpu_up_to_the_threshold():
+    m = AUTO_RESET_ALL_MAX_ENVS_GPU
+    assert auto_resets_every_env(1, "gpu") and auto_resets_every_env(m, "gpu")
+    assert not auto_resets_every_env(m + 1, "gpu")
+    assert not any(auto_resets_every_env(n, b) for n in (1, 64, m) for b in ("cpu", "tpu"))
+
+
+def _has_while(fn, *args):
+    return "while" in str(jax.make_jaxpr(fn)(*args))
+
+
+@pytest.mark.parametrize("backend", ["cpu", "gpu"])
+def test_auto_reset_chunk_is_the_plain_vmap_on_a_small_gpu_batch_and_gives_the_same_results(backend, monkeypatch):
+    """reset_chunk="auto" compacts the finished envs on a CPU and, on a GPU, resets every env every
+    step for groups up to the threshold (no while loop in the step); the results are the same."""
+    monkeypatch.setattr(autoreset_module.jax, "default_backend", lambda: backend)
+    m = AUTO_RESET_ALL_MAX_ENVS_GPU
+    env = AutoReset(MRBTWrapper(TraceEnv(TRACE), TRACE_SPEC, "mrbt"))
+    assert env.resets_every_env(8) == (backend == "gpu")
+    assert not env.resets_every_env(2 * m)
+    assert AutoReset(env.env, reset_groups=2).resets_every_env(2 * m) == (backend == "gpu")  # m per group
+    assert AutoReset(env.env, reset_chunk=None).resets_every_env(2 * m)
+    assert not AutoReset(env.env, reset_chunk=4).resets_every_env(8)
+    obs, state = desynchronised_reset(env, jax.random.key(6), 8, len(TRACE) - 1, field="t")
+    keys, actions = jax.random.split(jax.random.key(7), 8), jnp.zeros(8, jnp.int32)
+    assert _has_while(lambda s: env.batch_step(keys, s, actions, None), state) == (backend == "cpu")
+    plain = rollout(env, jax.vmap(env.step, in_axes=(0, 0, 0, None)), obs, state, jax.random.key(8), 6)
+    auto = rollout(env, env.batch_step, obs, state, jax.random.key(8), 6)
+    assert np.asarray(plain[3] | plain[4]).sum() >= 8
+    assert_trees_equal(auto, plain)
 
 
 @pytest.fixture(scope="module")
