@@ -46,8 +46,8 @@ DEFAULTS: dict[str, Any] = {
     # GPU: deterministic XLA kernels and no autotuning, so that the same command on the same card
     # gives the same metrics (CPU runs are bit-identical either way); experiments/reproducibility.py
     "reproducible": False,
-    # envs the auto-reset resets per pass: auto | a positive int | null (every env every step, no
-    # compaction: 1.05-1.22x faster on an H100 at 2^8-2^12 LockedRoom envs, docs/performance.md);
+    # envs the auto-reset resets per pass: auto (on a GPU every env every step up to 4096 envs per
+    # group, the finished envs compacted otherwise) | a positive int | null (every env every step);
     # the same results either way, only the speed differs (mrbt_jax.autoreset.AutoReset)
     "reset_chunk": "auto",
 }

@@ -162,7 +162,7 @@ def make_ours(task, n, steps, mrbt, autoreset=True, unroll=1):
 
     from experiments.bench.baselines.jax_peers import Rollout, random_scan
     from experiments.bench.env import spread_step_counts
-    from mrbt_jax.autoreset import AutoReset, batch_step_of
+    from mrbt_jax.autoreset import AUTO_RESET_ALL_MAX_ENVS_GPU, AutoReset, batch_step_of
     from mrbt_jax.wrappers import MRBTWrapper
 
     env = make_base_env(task)
@@ -173,7 +173,9 @@ def make_ours(task, n, steps, mrbt, autoreset=True, unroll=1):
         meta.update(spec=where, k=spec.k, observation=meta["observation"] + " + action_mask")
     if autoreset:
         env = AutoReset(env)
-    meta["autoreset"] = "AutoReset.batch_step, initial step counts spread over [0, max_steps)" if autoreset else "off"
+    meta["autoreset"] = ("AutoReset.batch_step (reset_chunk='auto': on a GPU every env reset every step up to "
+                         f"{AUTO_RESET_ALL_MAX_ENVS_GPU} envs, else the finished envs compacted), initial step "
+                         "counts spread over [0, max_steps)") if autoreset else "off"
     params = env.default_params
 
     max_steps = int(params.max_steps)
@@ -181,13 +183,13 @@ def make_ours(task, n, steps, mrbt, autoreset=True, unroll=1):
     def init(key):
         k_reset, k_spread = jax.random.split(key)
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k_reset, n), params)
-        if autoreset:  # batch_step pays a reset only where an episode ends
+        if autoreset:  # episodes end at the steady-state rate from the first step
             state = spread_step_counts(state, k_spread, max_steps)
         return obs, state
 
     def step_all(carry, actions, key):
         _, state = carry
-        # AutoReset.batch_step (issue 7): same results as the vmapped step, resets only finished envs
+        # AutoReset.batch_step: the same results as the vmapped step, in the mode faster for n here
         obs, state, reward, _, _, _ = batch_step_of(env)(jax.random.split(key, n), state, actions, params)
         return (obs, state), reward
 
