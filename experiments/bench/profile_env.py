@@ -106,8 +106,9 @@ def make_part(part: str, name: str, n: int, steps: int, stochastic: bool):
         acc = jnp.float32(0)
         if part == "apply":
             def one(s, a, k):
-                out = apply_action(s, a, base.boxes_pickable)
-                new, dropped = stochastic_drop(out.state, a, jax.random.uniform(k), inner.drop_prob)
+                out = apply_action(s, a, base.boxes_pickable, write=False)  # as the env: both cells in one write
+                new, dropped = stochastic_drop(out.state, a, jax.random.uniform(k), inner.drop_prob,
+                                               pending=out.front_write)
                 return new.replace(step_count=s.step_count + 1), out.reached_goal | dropped
             states, flag = jax.vmap(one)(states, actions, keys)
             acc = jnp.sum(flag).astype(jnp.float32)
