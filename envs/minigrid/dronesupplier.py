@@ -3,7 +3,6 @@ whose docstring states the layout and reset distribution this generator reproduc
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -25,7 +24,7 @@ from envs.minigrid.constants import (
 from envs.minigrid.core import MiniGridState
 from envs.minigrid.dronesupplier_layout import load_layout
 from envs.minigrid.env import MiniGridEnv
-from envs.minigrid.sampling import free_cells, permutation, sample_cell, set_cell, uniform_ints, walled_grid
+from envs.minigrid.sampling import permutation, set_cell, uniform_ints, walled_grid
 from envs.minigrid.schema import DRONESUPPLIER
 
 
@@ -48,31 +47,42 @@ class DroneSupplier(MiniGridEnv):
         self._boxes = np.array(lay.box_cells, np.int32)
         self._box_colors = np.array(lay.box_colors, np.int32)
         self._box_index = (self._boxes[:, 1] * lay.size + self._boxes[:, 0]).astype(np.int32)
+        # each region's door goes to a uniform free cell of its (static, disjoint) rectangle, and the
+        # base grid and agent start are fixed: so the candidate cells are a static table per region
+        free = (base[..., TYPE] == EMPTY_CELL[TYPE])
+        free[lay.agent_pos[1], lay.agent_pos[0]] = False
+        cells = []
+        for i, (x0, y0, x1, y1) in enumerate(lay.door_rects):
+            ys, xs = np.nonzero(free[y0:y1, x0:x1])
+            if len(xs) == 0:
+                raise ValueError(f"DroneSupplier layout: region {i}'s door rectangle {(x0, y0, x1, y1)} "
+                                 "has no free cell")
+            cells.append(np.stack([xs + x0, ys + y0], axis=1))
+        self._door_counts = np.array([len(c) for c in cells], np.int32)
+        self._door_cells = np.zeros((len(cells), int(self._door_counts.max()), 2), np.int32)
+        for i, c in enumerate(cells):
+            self._door_cells[i, :len(c)] = c
         super().__init__(stochastic=stochastic, max_steps=max_steps)
 
     def generate(self, key) -> MiniGridState:
         lay = self.layout
         n = len(lay.door_rects)
-        k_choice, k_doors = jax.random.split(key)
-        region, perm = uniform_ints(k_choice, (n, 720))
-        colors = permutation(perm, 6)  # door colour of each region
-        agent_pos = jnp.asarray(lay.agent_pos, jnp.int32)
+        # one draw (envs/minigrid/sampling.py says why): the locked region, the colours'
+        # permutation, and each region's door cell among its rectangle's free cells
+        draw = uniform_ints(key, (n, 720, *self._door_counts.tolist()))
+        region, colors = draw[0], permutation(draw[1], 6)  # colors: door colour of each region
+        doors = jnp.asarray(self._door_cells)[jnp.arange(n), draw[2:]]  # [n, 2] (x, y)
         grid = jnp.asarray(self._base)
-        free = free_cells(grid, agent_pos)
-        door_cells = []
-        for i, (x0, y0, x1, y1) in enumerate(lay.door_rects):  # disjoint rectangles: order does not matter
-            # sample inside the (static) rectangle only, then shift to grid coordinates
-            local = sample_cell(jax.random.fold_in(k_doors, i), free[y0:y1, x0:x1])
-            pos = local + jnp.array([x0, y0], jnp.int32)
+        for i in range(n):  # disjoint rectangles: order does not matter
             door = jnp.asarray(EMPTY_CELL).at[TYPE].set(DOOR).at[COLOR].set(colors[i].astype(jnp.uint8))
             door = door.at[STATE].set(jnp.where(region == i, LOCKED, CLOSED).astype(jnp.uint8))
-            grid = set_cell(grid, pos, door)
-            door_cells.append(pos[1] * lay.size + pos[0])
+            grid = set_cell(grid, doors[i], door)
         box = jnp.asarray(self._boxes)[region]
         box_cell = grid[box[1], box[0]].at[CONTENT_TYPE].set(jnp.uint8(KEY))
         grid = set_cell(grid, box, box_cell.at[CONTENT_COLOR].set(colors[region].astype(jnp.uint8)))
         task_vars = jnp.stack([jnp.asarray(self._box_colors)[region], colors[region], colors[region]]).astype(jnp.int32)
-        objects = jnp.concatenate([jnp.stack(door_cells), jnp.asarray(self._box_index)])
-        return MiniGridState(grid=grid, agent_pos=agent_pos, agent_dir=jnp.int32(lay.agent_dir),
-                             carrying=jnp.asarray(EMPTY_CELL), step_count=jnp.int32(0), task_vars=task_vars,
-                             mission=self.codec.encode_vars(task_vars), objects=objects.astype(jnp.int32))
+        objects = jnp.concatenate([doors[:, 1] * lay.size + doors[:, 0], jnp.asarray(self._box_index)])
+        return MiniGridState(grid=grid, agent_pos=jnp.asarray(lay.agent_pos, jnp.int32),
+                             agent_dir=jnp.int32(lay.agent_dir), carrying=jnp.asarray(EMPTY_CELL),
+                             step_count=jnp.int32(0), task_vars=task_vars, mission=self.codec.encode_vars(task_vars),
+                             objects=objects.astype(jnp.int32))
