@@ -11,7 +11,8 @@ auto-reset on). Counting: in the body of the rollout's scan loop (the largest wh
 entry computation or of one it calls) every instruction that launches work counts one; parameters, constants,
 tuples, element reads and bitcasts count nothing; a nested while counts its body and condition
 once (one pass) plus itself, a conditional its largest branch plus itself, a call its callee.
-Each row is also timed (best of `repeats` calls after the compile call). On a CPU the counts are
+The program counted is the one experiments.bench compiles and times (its carry donated), and each
+row is timed as there (best of `repeats` calls after a first call). On a CPU the counts are
 XLA:CPU's fusions, which differ from a GPU's (threefry hashes run as loops there): compare them only
 between code versions on the same backend.
 
@@ -25,7 +26,6 @@ import collections
 import json
 import os
 import re
-import time
 from pathlib import Path
 
 import jax
@@ -186,20 +186,13 @@ def kernels_per_step(hlo_text: str):
 
 
 def measure(workload: str, task: str, n: int, steps: int, repeats: int) -> dict:
-    from experiments.bench.suite import make_rollout
+    """Kernels per step of the program experiments.bench times (the same compile), and its time."""
+    from experiments.bench.suite import compile_rollout, make_rollout, time_call
 
-    rollout = make_rollout(workload, task, n, steps, autoreset=True)
-    carry = jax.jit(rollout.init)(jax.random.key(0))
-    t0 = time.perf_counter()
-    compiled = jax.jit(rollout.run).lower(carry, jax.random.key(1)).compile()
-    compile_s = time.perf_counter() - t0
+    carry, compiled, _, compile_s = compile_rollout(make_rollout(workload, task, n, steps, autoreset=True))
     count, inventory = kernels_per_step(compiled.as_text())
-    jax.block_until_ready(compiled(carry, jax.random.key(1)))
-    best = float("inf")
-    for r in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(compiled(carry, jax.random.key(2 + r)))
-        best = min(best, time.perf_counter() - t)
+    _, _, times, _ = time_call(compiled, carry, jax.random.PRNGKey(1), repeats)
+    best = min(times)
     return {"task": task, "workload": workload, "envs": n, "steps": steps, "kernels_per_step": count,
             "steps_per_s": n * steps / best, "us_per_step": 1e6 * best / steps, "compile_s": compile_s,
             "kernels": [{"op": op, "jax_op": jop, "source": src, "count": c}

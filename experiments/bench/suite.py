@@ -255,8 +255,9 @@ def time_call(compiled, carry, key, repeats):
     return carry, first, times, float(checksum)
 
 
-def measure_rollout(rollout, n, steps, repeats):
-    """Compile init and run separately, then time `repeats` calls of run. Returns a row dict."""
+def compile_rollout(rollout):
+    """(carry, compiled run, init compile s, run compile s): init compiled and called, run (its
+    carry donated) compiled, as every bench row times it."""
     import jax
 
     key = jax.random.PRNGKey(0)
@@ -268,7 +269,14 @@ def measure_rollout(rollout, n, steps, repeats):
     run = jax.jit(rollout.run, donate_argnums=0)
     t0 = time.perf_counter()
     compiled = run.lower(carry, key).compile()
-    compile_s = time.perf_counter() - t0
+    return carry, compiled, init_compile_s, time.perf_counter() - t0
+
+
+def measure_rollout(rollout, n, steps, repeats):
+    """Compile init and run separately, then time `repeats` calls of run. Returns a row dict."""
+    import jax
+
+    carry, compiled, init_compile_s, compile_s = compile_rollout(rollout)
     carry, first_s, times, checksum = time_call(compiled, carry, jax.random.PRNGKey(1), repeats)
     del carry
     run_s = min(times)
