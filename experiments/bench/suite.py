@@ -5,7 +5,7 @@
         [workloads=ours,ours+mrbt,xminigrid,navix] [steps=256] [target_steps=33554432] [unroll=1]
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [z3_steps=1000] [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
-        [train_budget_s=0] [train_trace=0] [train_dtypes=float32] [train_convs=im2col]
+        [train_budget_s=0] [train_trace=0] [train_phases=0] [train_dtypes=float32] [train_convs=im2col]
     python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png from it
 
 Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside lax.scan):
@@ -31,6 +31,9 @@ many seconds have passed (the rest is listed as skipped); train_budget_s likewis
 order=desc measures the largest batch first, so a budget cut drops the smallest sizes.
 train_trace=1 runs each training size once more under `jax.profiler`: its device time by kernel
 (`us_per_step` there is per update) goes into the row and `out/trace-ppo-2e<log2>-<dtype>-<conv>/kernels.json`.
+train_phases=1 also times the rollout alone (`num_steps` steps of every env under the policy, the
+trajectory returned, best of `repeats` calls): `rollout_s` per update and `rollout_share` of an
+update's run time, the rest being GAE and the minibatch gradients.
 train_dtypes=float32,bfloat16 measures each size with each network computation dtype;
 train_convs=im2col,shifted with each form of the network's 2x2 convolutions (`ppo.conv`).
 Writes bench.json, bench.md and (with matplotlib) bench.png into `out`.
@@ -48,7 +51,7 @@ import time
 import warnings
 from pathlib import Path
 
-from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, parse_int_list
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_float, parse_int, parse_int_list
 
 WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
 TASKS = ("doorkey", "lockedroom")
@@ -62,7 +65,7 @@ OPTS = {
     "vector_workers": "auto",
     "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
-    "train_trace": "0", "train_dtypes": "float32", "train_convs": "im2col", "plot": "",
+    "train_trace": "0", "train_phases": "0", "train_dtypes": "float32", "train_convs": "im2col", "plot": "",
 }
 
 
@@ -91,6 +94,7 @@ def parse_opts(argv):
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "unroll", "repeats",
               "python_steps", "z3_steps", "vector_steps", "train_updates", "train_trace"):
         parse_int(k, opts[k], minimum=0 if k in ("min_log2", "train_trace") else 1)
+    parse_bool("train_phases", opts["train_phases"])
     for k in ("log2s", "train_log2s"):
         parse_int_list(k, opts[k], minimum=0)
     for k in ("budget_s", "train_budget_s"):
@@ -440,6 +444,8 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             run_s = time.perf_counter() - t0
             episodes = int(metrics["episodes"].sum())
             success = int(metrics["successes"].sum())
+            phases = time_rollout(trainer, rs, params, int(opts["repeats"])) if parse_bool(
+                "train_phases", opts["train_phases"]) else None
             kernels = None
             if int(opts["train_trace"]):
                 trace_dir = Path(opts["out"]) / f"trace-ppo-2e{log2}-{dtype}-{conv}"
@@ -461,14 +467,37 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
                "init_compile_s": init_compile_s, "first_call_s": first_s, "run_s": run_s,
                "steps_per_s": steps / run_s, "episodes_in_timed_call": episodes, "successes_in_timed_call": success,
                "program_bytes": program_bytes(compiled), "device_peak_bytes": device_peak_bytes(), "spec": where}
+        if phases is not None:
+            row.update(phases, rollout_share=phases["rollout_s"] / (run_s / updates))
         if kernels is not None:
             row["kernels"] = kernels
         rows.append(row)
         checkpoint(rows)
         log(f"  ppo+mrbt {task} envs=2^{log2:<2d} {dtype:8s} {conv:7s} {row['steps_per_s']:11.4g} env steps/s"
             f"  compile {compile_s:6.2f} s  run {run_s:.2f} s ({updates} updates)")
+        if phases is not None:
+            log(f"    the rollout alone {phases['rollout_s']:.3f} s per update, "
+                f"{100 * row['rollout_share']:.0f} % of one")
         gc.collect()
     return rows, [], {"preset": "fast (num_envs, minibatch_size = 1/4 of a rollout, window overridden)"}
+
+
+def time_rollout(trainer, rs, params, repeats: int) -> dict:
+    """The PPO run's rollout alone, compiled as its own program that returns the trajectory (so
+    nothing the update would read is dropped): best of `repeats` calls after a first, and the env
+    steps one call makes."""
+    import jax
+
+    rollout = jax.jit(trainer.rollout).lower(rs, params).compile()
+    rs2, traj = rollout(rs, params)
+    jax.block_until_ready(traj)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        rs2, traj = rollout(rs2, params)
+        jax.block_until_ready((rs2, traj))
+        times.append(time.perf_counter() - t0)
+    return {"rollout_s": min(times), "rollout_s_all": times, "rollout_env_steps": int(traj.done.size)}
 
 
 def trace_train_call(compiled, rs, params, out: Path, updates: int):
@@ -595,6 +624,13 @@ def render_markdown(result) -> str:
             tot = _program_total(r.get("program_bytes"))
             md.append(f"| {r['task']} | {r['envs']} | {dt} | {conv} | {r['updates']} | {_fmt(r['steps_per_s'])} | "
                       f"{r['compile_s']:.1f} | {r['run_s']:.2f} | {_mib(tot)} |")
+        shares = [r for r in tr if r.get("rollout_share") is not None]
+        if shares:
+            md.append("")
+            md += [f"{r['task']} 2^{int(math.log2(r['envs']))} {r.get('compute_dtype', 'float32')} "
+                   f"{r.get('conv', 'im2col')}: the rollout alone {r['rollout_s']:.3f} s per update, "
+                   f"{100 * r['rollout_share']:.0f} % of an update (the rest: GAE and the minibatch gradients)  "
+                   for r in shares]
         md.append("")
     if result.get("notes"):
         md += ["## Notes", ""] + [f"- {n}" for n in result["notes"]] + [""]

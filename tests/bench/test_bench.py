@@ -39,6 +39,8 @@ def test_options_are_validated():
         bench.parse_opts(["train_convs="])
     with pytest.raises(SystemExit, match="train_trace must be"):
         bench.parse_opts(["train_trace=yes"])
+    with pytest.raises(SystemExit, match="train_phases must be true or false, got 'maybe'"):
+        bench.parse_opts(["train_phases=maybe"])
     with pytest.raises(SystemExit, match="unroll must be a positive int"):
         bench.parse_opts(["unroll=0"])
     with pytest.raises(SystemExit, match="log2s must be a comma list of ints"):
@@ -149,3 +151,17 @@ def test_train_suite(tmp_path):
     written = json.loads((out / "trace-ppo-2e4-float32-im2col" / "kernels.json").read_text())
     assert written["device_busy_us"] == pytest.approx(kernels["device_busy_us"])
     assert "Full PPO training with MRBT" in md
+
+
+@pytest.mark.slow
+def test_train_suite_times_the_rollout_alone(tmp_path):
+    out = tmp_path / "p"
+    bench.main(["suite=train", "device=cpu", f"out={out}", "train_log2s=4", "train_updates=2", "repeats=3",
+                "train_phases=1"], log=lambda *_: None)
+    result, md = _load(out)
+    (row,) = result["rows"]
+    assert row["status"] == "ok"
+    assert row["rollout_env_steps"] == 16 * 64  # 2^4 envs x the fast preset's 64 steps per update
+    assert len(row["rollout_s_all"]) == 3 and row["rollout_s"] == min(row["rollout_s_all"]) > 0
+    assert row["rollout_share"] == pytest.approx(row["rollout_s"] / (row["run_s"] / 2))
+    assert f"the rollout alone {row['rollout_s']:.3f} s per update" in md
