@@ -22,7 +22,8 @@ Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside l
   as the authors' code labels (z3_steps steps; still cheaper than theirs, which labels every
   predicate each step where our lazy tick reads only the ticked leaves' formulas).
 - train: full masked PPO (mrbt_jax.ppo, `fast` preset losses: 64 steps per env, 4 minibatches,
-  4 epochs) with MRBT on LockedRoom at 2^train_log2s envs, `train_updates` updates per call.
+  4 epochs) with MRBT on LockedRoom at 2^train_log2s envs, `train_updates` updates per call; the
+  mission table has a row per word of the task's vocabulary, as `experiments.run` sizes it.
 
 Compile time (lower + compile) is reported apart from run time (best of `repeats` calls after a
 first call); XLA's memory analysis of each program and, where the backend reports it, the
@@ -396,13 +397,18 @@ def python_suite(opts, log):
 def train_suite(opts, log, checkpoint=lambda rows: None):
     import jax
 
+    from experiments.study import mission_vocab_of
     from mrbt_jax import ppo
     from mrbt_jax.autoreset import AutoReset
     from mrbt_jax.wrappers import MRBTWrapper
 
     task = opts["train_task"]
     spec, where = spec_for(task)
-    env = AutoReset(MRBTWrapper(make_base_env(task), spec, "mrbt"))
+    base_env = make_base_env(task)
+    env = AutoReset(MRBTWrapper(base_env, spec, "mrbt"))
+    # the mission table's rows as experiments.run sizes them: the task's vocabulary, not the default 64
+    vocab = mission_vocab_of(base_env)
+    vocab_override = {} if vocab is None else {"mission_vocab": vocab}
     params = env.default_params
     updates = int(opts["train_updates"])
     clock = Clock(opts["train_budget_s"])
@@ -422,7 +428,7 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
         minibatches = fast["num_envs"] * fast["num_steps"] // fast["minibatch_size"]  # 4, as the preset
         cfg = ppo.make_config("fast", total_steps=per_update * updates, num_envs=n,
                               minibatch_size=per_update // minibatches, window=per_update, compute_dtype=dtype,
-                              conv=conv)
+                              conv=conv, **vocab_override)
         try:
             trainer = ppo.make_trainer(cfg, env)
             key = jax.random.PRNGKey(0)
@@ -463,7 +469,8 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
             continue
         steps = updates * per_update
         row = {**base, "status": "ok", "num_steps": num_steps, "minibatch_size": cfg.minibatch_size,
-               "update_epochs": cfg.update_epochs, "updates": updates, "steps": steps, "compile_s": compile_s,
+               "update_epochs": cfg.update_epochs, "mission_vocab": cfg.mission_vocab, "updates": updates,
+               "steps": steps, "compile_s": compile_s,
                "init_compile_s": init_compile_s, "first_call_s": first_s, "run_s": run_s,
                "steps_per_s": steps / run_s, "episodes_in_timed_call": episodes, "successes_in_timed_call": success,
                "program_bytes": program_bytes(compiled), "device_peak_bytes": device_peak_bytes(), "spec": where}

@@ -162,6 +162,9 @@ def test_train_suite_times_the_rollout_alone(tmp_path):
     (row,) = result["rows"]
     assert row["status"] == "ok"
     assert row["rollout_env_steps"] == 16 * 64  # 2^4 envs x the fast preset's 64 steps per update
+    # the mission table sized as experiments.run sizes it: LockedRoom's words, "<pad>", "," and the six
+    # colours beside the template's get, the, key, from, room, unlock, door, and, go, to, goal
+    assert row["mission_vocab"] == 1 + 1 + 6 + 11
     assert len(row["rollout_s_all"]) == 3 and row["rollout_s"] == min(row["rollout_s_all"]) > 0
     assert row["rollout_share"] == pytest.approx(row["rollout_s"] / (row["run_s"] / 2))
     assert f"the rollout alone {row['rollout_s']:.3f} s per update" in md
