@@ -121,7 +121,8 @@ def one_hot(ids, n: int, dtype):
     """jax.nn.one_hot(ids, n, dtype=dtype): zeros for an id outside [0, n). The class ids pass
     through an optimization barrier so that XLA compares against a broadcast [n] vector instead of
     folding them into a full-size iota that it writes out (s32[2^20, 18, 64] per PPO minibatch for
-    LockedRoom's mission: 11 % of a minibatch gradient's time on an H100, docs/performance.md)."""
+    LockedRoom's mission with a 64-row table: 11 % of a minibatch gradient's time on an H100,
+    docs/performance.md)."""
     classes = jax.lax.optimization_barrier(jnp.arange(n, dtype=jnp.asarray(ids).dtype))
     return (ids[..., None] == classes).astype(dtype)
 
