@@ -496,15 +496,16 @@ def time_rollout(trainer, rs, params, repeats: int) -> dict:
     import jax
 
     rollout = jax.jit(trainer.rollout).lower(rs, params).compile()
-    rs2, traj = rollout(rs, params)
-    jax.block_until_ready(traj)
+    rs2, traj = jax.block_until_ready(rollout(rs, params))
+    env_steps = int(traj.done.size)
     times = []
     for _ in range(repeats):
+        del traj  # a trajectory is gigabytes at large batches: hold one at a time
         t0 = time.perf_counter()
         rs2, traj = rollout(rs2, params)
         jax.block_until_ready((rs2, traj))
         times.append(time.perf_counter() - t0)
-    return {"rollout_s": min(times), "rollout_s_all": times, "rollout_env_steps": int(traj.done.size)}
+    return {"rollout_s": min(times), "rollout_s_all": times, "rollout_env_steps": env_steps}
 
 
 def trace_train_call(compiled, rs, params, out: Path, updates: int):
