@@ -6,6 +6,7 @@
         [repeats=3] [autoreset=1] [order=asc|desc] [budget_s=0] [python=1] [python_steps=3000]
         [z3_steps=1000] [vector_workers=auto] [vector_steps=400] [train_log2s=10,12,14] [train_updates=4]
         [train_budget_s=0] [train_trace=0] [train_phases=0] [train_dtypes=float32] [train_convs=im2col]
+        [train_mission_vocab=auto]
     python -m experiments.bench plot=results/bench/bench.json   # redraw bench.md / bench.png from it
 
 Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside lax.scan):
@@ -23,7 +24,9 @@ Suites (random uniform actions everywhere; rollouts are jit(vmap(step)) inside l
   predicate each step where our lazy tick reads only the ticked leaves' formulas).
 - train: full masked PPO (mrbt_jax.ppo, `fast` preset losses: 64 steps per env, 4 minibatches,
   4 epochs) with MRBT on LockedRoom at 2^train_log2s envs, `train_updates` updates per call; the
-  mission table has a row per word of the task's vocabulary, as `experiments.run` sizes it.
+  mission table has a row per word of the task's vocabulary, as `experiments.run` sizes it
+  (train_mission_vocab=auto), or train_mission_vocab rows, at least that many (64: the network's
+  default table, `ppo.mission_vocab` unset outside experiments.run).
 
 Compile time (lower + compile) is reported apart from run time (best of `repeats` calls after a
 first call); XLA's memory analysis of each program and, where the backend reports it, the
@@ -66,7 +69,8 @@ OPTS = {
     "vector_workers": "auto",
     "vector_steps": "400",
     "train_task": "lockedroom", "train_log2s": "10,12,14", "train_updates": "4", "train_budget_s": "0",
-    "train_trace": "0", "train_phases": "0", "train_dtypes": "float32", "train_convs": "im2col", "plot": "",
+    "train_trace": "0", "train_phases": "0", "train_dtypes": "float32", "train_convs": "im2col",
+    "train_mission_vocab": "auto", "plot": "",
 }
 
 
@@ -100,7 +104,23 @@ def parse_opts(argv):
         parse_int_list(k, opts[k], minimum=0)
     for k in ("budget_s", "train_budget_s"):
         parse_float(k, opts[k])
+    if opts["train_mission_vocab"] != "auto":
+        parse_int("train_mission_vocab", opts["train_mission_vocab"], minimum=1)
     return opts
+
+
+def mission_table_rows(opts, base_env) -> int | None:
+    """The training suite's mission table: the task's vocabulary, as experiments.run sizes it, for
+    train_mission_vocab=auto, else that many rows, which must hold every word of the task."""
+    from experiments.study import mission_vocab_of
+
+    words = mission_vocab_of(base_env)
+    if opts["train_mission_vocab"] == "auto":
+        return words
+    rows = int(opts["train_mission_vocab"])
+    if words is not None and rows < words:
+        raise UsageError(f"train_mission_vocab={rows} is fewer rows than {opts['train_task']}'s {words} mission words")
+    return rows
 
 
 def _list(text):
@@ -397,7 +417,6 @@ def python_suite(opts, log):
 def train_suite(opts, log, checkpoint=lambda rows: None):
     import jax
 
-    from experiments.study import mission_vocab_of
     from mrbt_jax import ppo
     from mrbt_jax.autoreset import AutoReset
     from mrbt_jax.wrappers import MRBTWrapper
@@ -406,8 +425,7 @@ def train_suite(opts, log, checkpoint=lambda rows: None):
     spec, where = spec_for(task)
     base_env = make_base_env(task)
     env = AutoReset(MRBTWrapper(base_env, spec, "mrbt"))
-    # the mission table's rows as experiments.run sizes them: the task's vocabulary, not the default 64
-    vocab = mission_vocab_of(base_env)
+    vocab = mission_table_rows(opts, base_env)
     vocab_override = {} if vocab is None else {"mission_vocab": vocab}
     params = env.default_params
     updates = int(opts["train_updates"])

@@ -41,6 +41,10 @@ def test_options_are_validated():
         bench.parse_opts(["train_trace=yes"])
     with pytest.raises(SystemExit, match="train_phases must be true or false, got 'maybe'"):
         bench.parse_opts(["train_phases=maybe"])
+    with pytest.raises(SystemExit, match="train_mission_vocab must be a positive int, got '0'"):
+        bench.parse_opts(["train_mission_vocab=0"])
+    with pytest.raises(SystemExit, match="train_mission_vocab must be a positive int, got 'all'"):
+        bench.parse_opts(["train_mission_vocab=all"])
     with pytest.raises(SystemExit, match="unroll must be a positive int"):
         bench.parse_opts(["unroll=0"])
     with pytest.raises(SystemExit, match="log2s must be a comma list of ints"):
@@ -130,13 +134,22 @@ def test_unrolled_rollout_steps_the_same_envs():
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def test_train_suite_refuses_a_mission_table_without_a_row_per_word(tmp_path):
+    """LockedRoom's missions use 19 words (counted in test_train_suite_times_the_rollout_alone)."""
+    with pytest.raises(SystemExit, match="train_mission_vocab=18 is fewer rows than lockedroom's 19 mission words"):
+        bench.main(["suite=train", "device=cpu", f"out={tmp_path / 'v'}", "train_log2s=4",
+                    "train_mission_vocab=18"], log=lambda *_: None)
+
+
 @pytest.mark.slow
 def test_train_suite(tmp_path):
     out = tmp_path / "t"
     bench.main(["suite=train", "device=cpu", f"out={out}", "train_log2s=4", "train_updates=1",
-                "train_trace=1", "train_dtypes=float32,bfloat16", "train_convs=im2col,shifted"], log=lambda *_: None)
+                "train_trace=1", "train_dtypes=float32,bfloat16", "train_convs=im2col,shifted",
+                "train_mission_vocab=64"], log=lambda *_: None)
     result, md = _load(out)
     row, row_shifted, row16, row16_shifted = result["rows"]
+    assert {r["mission_vocab"] for r in result["rows"]} == {64}  # the network's default table, as asked
     assert [(r["compute_dtype"], r["conv"]) for r in result["rows"]] == [
         ("float32", "im2col"), ("float32", "shifted"), ("bfloat16", "im2col"), ("bfloat16", "shifted")]
     assert row16["status"] == "ok" and row16["steps"] == 16 * 64
