@@ -199,6 +199,9 @@ def validate(cfg: dict) -> dict:
     for k in TEXT_KEYS:
         if cfg[k] is not None and not isinstance(cfg[k], str):
             raise ConfigError(f"{k} must be a string, got {quote(cfg[k])}")
+        if isinstance(cfg[k], str) and not cfg[k].strip():  # `out=` would put run folders in the cwd
+            default = "" if DEFAULTS[k] is None else f" for its default {quote(DEFAULTS[k])}"
+            raise ConfigError(f"{k} is empty; leave it out{default}")
     if cfg["logger"] not in LOGGER_CHOICES:
         raise ConfigError(f"logger={quote(cfg['logger'])}; valid: {', '.join(LOGGER_CHOICES)}")
     if cfg["logger"] == "wandb":

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mrbt_jax.cli import key_values, parse_int, run
+from mrbt_jax.cli import UsageError, key_values, parse_int, parse_path, run
 
 USAGE = "usage: python -m experiments.plots run=<folder> [smooth=10] [min_episodes=<envs>] [out=...] [title=...]"
 
@@ -145,7 +145,9 @@ def main(argv=None):
     args = key_values(sys.argv[1:] if argv is None else argv, ("run", "smooth", "out", "title", "min_episodes"),
                       required=("run",), usage=USAGE)
     run_dir = Path(args["run"])
-    out = Path(args.get("out", run_dir / "success.png"))
+    if not (run_dir / "metrics.csv").is_file():
+        raise UsageError(f"run={args['run']}: not a run folder of experiments.run (no metrics.csv)")
+    out = Path(parse_path("out", args["out"])) if "out" in args else run_dir / "success.png"
     smooth = parse_int("smooth", args.get("smooth", "10"), minimum=1)
     min_episodes = parse_int("min_episodes", args["min_episodes"], minimum=1) if "min_episodes" in args else None
     plot_success(run_dir / "metrics.csv", out, title=args.get("title", run_dir.name), smooth=smooth,

@@ -14,7 +14,7 @@ experiments because naming a shipped spec needs the project's task spaces (envs)
 from __future__ import annotations
 
 import envs  # noqa: F401  (registers the task spaces the specs name)
-from mrbt_jax.cli import InputError, UsageError, key_values, parse_bool, parse_choice, run
+from mrbt_jax.cli import InputError, UsageError, key_values, parse_bool, parse_choice, parse_path, run
 from mrbt_jax.spec import SpecError, load_spec
 from mrbt_jax.spec_files import spec_for_name
 from mrbt_jax.tree import build_template
@@ -45,7 +45,7 @@ def main(argv: list[str]) -> int:
 
         from mrbt_jax.tree.picture import draw
 
-        out = Path(args["out"])
+        out = Path(parse_path("out", args["out"]))
         if out.suffix.lstrip(".").lower() != fmt:
             out = out.with_suffix("." + fmt)
         try:

@@ -116,6 +116,13 @@ def parse_float(key: str, text: str) -> float:
     return value
 
 
+def parse_path(key: str, text: str) -> str:
+    """A file or folder to write to: an empty value would write into the working directory."""
+    if not str(text).strip():
+        raise UsageError(f"{key} is empty; give the path to write to")
+    return str(text).strip()
+
+
 def parse_choice(key: str, text: str, choices: Sequence[str]) -> str:
     if text not in choices:
         raise UsageError(f"{key}={text!r}; valid: {_listing(choices)}")

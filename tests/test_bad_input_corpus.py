@@ -21,6 +21,8 @@ import pytest
 
 import envs  # noqa: F401  (registers the task spaces)
 from experiments import evaluate as evaluate_cli
+from experiments import plots as plots_cli
+from experiments import render as render_cli
 from experiments import report as report_cli
 from experiments import run as run_cli
 from experiments import transfer as transfer_cli
@@ -239,6 +241,9 @@ XCONFIGS = [
     ("logger unknown", "env: doorkey\nlogger: tb\n", [], r"logger='tb'; valid: none, tensorboard, wandb"),
     ("seed a bool", "env: doorkey\nseed: false\n", [], r"seed must be an int, got False"),
     ("name a number", "env: doorkey\nname: 7\n", [], r"name must be a string, got 7"),
+    ("out empty", "env: doorkey\nout: ''\n", [], r"out is empty; leave it out for its default 'results'"),
+    ("spec blank", "env: doorkey\nspec: '  '\n", [], r"spec is empty; leave it out$"),
+    ("name emptied", "env: doorkey\n", ["name="], r"name is empty; leave it out$"),
     ("no env", "total_steps: 1000\n", [], r"no environment: pass config=<name>"),
     ("overridden badly", "env: doorkey\n", ["ppo.gamma=1.5"], r"gamma must be in \[0, 1\]"),
 ]
@@ -282,6 +287,11 @@ CLI = [
      r"settings='windy': a comma list of deterministic, stochastic"),
     # verify.run
     ("verify only=bogus", "verify", V + ["only=bogus"], 2, r"unknown specification 'bogus'; known: completion_correctness"),
+    ("verify out empty", "verify", V + ["out="], 2, r"out is empty; give the path to write to"),
+    ("render out empty", "render", V + ["format=svg", "out= "], 2, r"out is empty; give the path to write to"),
+    ("plots not a run folder", "plots", ["run={tmp}/badrun"], 2,
+     r"run=.*badrun: not a run folder of experiments.run \(no metrics.csv\)"),
+    ("plots run missing", "plots", ["run={tmp}/none"], 2, r"run=.*none: not a run folder"),
     ("verify only=,", "verify", V + ["only=,"], 2, r"only=',' names no check"),
     ("verify only=:0", "verify", V + ["only=:0"], 2, r"unknown specification ''"),
     ("verify only index text", "verify", V + ["only=completion_correctness:x"], 2, r"the subtask index must be an int"),
@@ -340,6 +350,7 @@ CLI = [
     ("run unknown key", "run", R + ["lr=0.1"], 2, r"unknown key 'lr'; valid keys: config, env"),
     ("run unknown ppo key", "run", R + ["ppo.learning_rate=0.1"], 2, r"unknown key 'ppo.learning_rate'"),
     ("run not key=value", "run", ["doorkey"], 2, r"argument 'doorkey' is not key=value"),
+    ("run out empty", "run", ["config=doorkey", "out="], 2, r"out is empty; leave it out for its default 'results'"),
     ("run config unknown", "run", ["config=doorkeys"], 2, r"no config 'doorkeys' .*known configs: doorkey"),
     ("run config invalid YAML", "run", ["config={tmp}/invalid.yaml"], 2, r"invalid YAML at line 2"),
     ("run config alias bomb", "run", ["config={tmp}/bomb.yaml"], 2, r"alias bomb"),
@@ -533,6 +544,8 @@ TOOLS = {
     "evaluate": lambda argv: cli.run(evaluate_cli.main, argv),
     "search": lambda argv: cli.run(search_cli.main, argv),
     "transfer": transfer_cli.main,
+    "render": lambda argv: cli.run(render_cli.main, argv),
+    "plots": lambda argv: cli.run(plots_cli.main, argv),
 }
 
 

@@ -29,7 +29,17 @@ import os
 import sys
 from pathlib import Path
 
-from mrbt_jax.cli import InputError, UsageError, key_values, parse_bool, parse_float, parse_int, parse_list, run
+from mrbt_jax.cli import (
+    InputError,
+    UsageError,
+    key_values,
+    parse_bool,
+    parse_float,
+    parse_int,
+    parse_list,
+    parse_path,
+    run,
+)
 from mrbt_jax.spec_files import spec_for_name
 from verify.api import VerifyConfig, verify_spec
 
@@ -142,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     if checks == []:  # `only=,`: nothing to check must not read as verified
         raise UsageError(f"only={args['only']!r} names no check; give spec names such as "
                          "only=completion_correctness:0,maximal_reward")
-    out = writable_out(Path(args.get("out") or Path("results") / "verify" / f"{path.stem}.json"))
+    default_out = Path("results") / "verify" / f"{path.stem}.json"
+    out = writable_out(Path(parse_path("out", args["out"])) if "out" in args else default_out)
     from mrbt_jax.spec import SpecError, load_spec
 
     try:

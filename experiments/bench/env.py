@@ -40,7 +40,17 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_float, parse_int, parse_list, run
+from mrbt_jax.cli import (
+    UsageError,
+    key_values,
+    parse_bool,
+    parse_choice,
+    parse_float,
+    parse_int,
+    parse_list,
+    parse_path,
+    run,
+)
 
 FARAMA = {
     "doorkey": lambda: __import__("minigrid.envs.doorkey", fromlist=["x"]).DoorKeyEnv(size=16, max_steps=500),
@@ -184,6 +194,7 @@ KEYS = ("out", "envs", "min_log2", "max_log2", "log2_step", "total_steps", "repe
 
 def parse_args(argv: list[str]) -> SimpleNamespace:
     a = key_values(argv, KEYS, required=("out",))
+    parse_path("out", a["out"])
     args = SimpleNamespace(
         out=a["out"], min_log2=parse_int("min_log2", a.get("min_log2", "8"), minimum=0),
         max_log2=parse_int("max_log2", a.get("max_log2", "16"), minimum=0),

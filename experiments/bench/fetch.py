@@ -27,7 +27,7 @@ import jax
 import numpy as np
 
 from envs.fetch.core import N_SUBSTEPS
-from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_int, parse_int_list, run
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_int, parse_int_list, parse_path, run
 
 
 def bench_mjx(name: str, n: int, steps: int, repeats: int, trace: str | None = None) -> dict:
@@ -148,7 +148,8 @@ def main(argv=None):
         task_space=parse_choice("task_space", a.get("task_space", "pickandplace2"), ("pickandplace", "pickandplace2")),
         steps=parse_int("steps", a.get("steps", "100"), minimum=1),
         repeats=parse_int("repeats", a.get("repeats", "3"), minimum=1),
-        out=a.get("out"), trace=a.get("trace"))
+        out=parse_path("out", a["out"]) if "out" in a else None,
+        trace=parse_path("trace", a["trace"]) if "trace" in a else None)
     sizes = parse_int_list("envs", a.get("envs", "1,64,512,4096"), minimum=1)
     if not sizes:
         raise UsageError("envs needs positive integers")

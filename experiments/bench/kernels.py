@@ -31,7 +31,7 @@ from pathlib import Path
 import jax
 
 from experiments.bench.env import device_description
-from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_int, parse_int_list, parse_list, run
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_int, parse_int_list, parse_list, parse_path, run
 
 WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
 TASKS = ("doorkey", "lockedroom")
@@ -220,6 +220,7 @@ KEYS = ("out", "tasks", "log2s", "workloads", "steps", "repeats")
 def main(argv=None):
     argv = list(os.sys.argv[1:] if argv is None else argv)
     a = key_values(argv, KEYS, required=("out",))
+    parse_path("out", a["out"])
     tasks = [parse_choice("tasks", t, TASKS) for t in parse_list(a.get("tasks", "lockedroom,doorkey"))]
     workloads = [parse_choice("workloads", w, WORKLOADS) for w in parse_list(a.get("workloads", ",".join(WORKLOADS)))]
     log2s = parse_int_list("log2s", a.get("log2s", "10"))

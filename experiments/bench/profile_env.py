@@ -45,7 +45,7 @@ from envs.minigrid.core import apply_action, stochastic_drop
 from envs.minigrid.observation import observe, visibility
 from envs.minigrid.predicates import first_cells_dense, first_cells_segment, predicates, predicates_by_scan
 from experiments.bench.env import device_description, spread_step_counts
-from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_int, parse_list, run
+from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_int, parse_list, parse_path, run
 
 PARTS = ("apply", "apply_nodrop", "observe", "observe_bits", "observe_fused", "success", "predicates",
          "predicates_scan", "predicates_dense", "reset", "raw", "autoreset", "mrbt")
@@ -244,6 +244,7 @@ KEYS = ("out", "env", "log2", "steps", "repeats", "stochastic", "parts", "trace"
 def main(argv=None):
     argv = list(os.sys.argv[1:] if argv is None else argv)
     a = key_values(argv, KEYS, required=("out",))
+    parse_path("out", a["out"])
     args = SimpleNamespace(
         env=parse_choice("env", a.get("env", "lockedroom"), ("doorkey", "lockedroom", "dronesupplier")),
         log2=parse_int("log2", a.get("log2", "16"), minimum=0),

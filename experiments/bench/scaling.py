@@ -24,7 +24,16 @@ import jax
 
 from experiments.config import ConfigError, resolve_config
 from experiments.study import build_study
-from mrbt_jax.cli import UsageError, key_value_pairs, parse_choice, parse_int, parse_int_list, parse_list, run
+from mrbt_jax.cli import (
+    UsageError,
+    key_value_pairs,
+    parse_choice,
+    parse_int,
+    parse_int_list,
+    parse_list,
+    parse_path,
+    run,
+)
 
 OPTIONS = {"config": "lockedroom", "devices": "1,2,4,8", "axes": "runs,data", "updates": 8, "seeds": 4,
            "out": "results/bench_scaling"}
@@ -42,6 +51,7 @@ def parse(argv: list[str]) -> tuple[dict, list[str]]:
         else:
             opts[key] = value
     parse_int_list("devices", opts["devices"], minimum=1)
+    parse_path("out", opts["out"])
     for axis in parse_list(opts["axes"]):
         parse_choice("axes", axis, ("runs", "data"))
     return opts, rest

@@ -55,7 +55,16 @@ import time
 import warnings
 from pathlib import Path
 
-from mrbt_jax.cli import UsageError, key_values, parse_bool, parse_choice, parse_float, parse_int, parse_int_list
+from mrbt_jax.cli import (
+    UsageError,
+    key_values,
+    parse_bool,
+    parse_choice,
+    parse_float,
+    parse_int,
+    parse_int_list,
+    parse_path,
+)
 
 WORKLOADS = ("ours", "ours+mrbt", "xminigrid", "navix")
 TASKS = ("doorkey", "lockedroom")
@@ -87,6 +96,8 @@ def parse_opts(argv):
     parse_choice("suite", opts["suite"], ("env", "train", "all"))
     parse_choice("order", opts["order"], ("asc", "desc"))
     parse_choice("device", opts["device"], ("cpu", "gpu"))
+    parse_choice("train_task", opts["train_task"], TASKS)
+    parse_path("out", opts["out"])
     from mrbt_jax.networks import COMPUTE_DTYPES, CONV_FORMS
 
     for name, valid in (("tasks", TASKS), ("workloads", WORKLOADS), ("train_dtypes", COMPUTE_DTYPES),
@@ -99,11 +110,17 @@ def parse_opts(argv):
     for k in ("min_log2", "max_log2", "log2_step", "steps", "target_steps", "min_steps", "unroll", "repeats",
               "python_steps", "z3_steps", "vector_steps", "train_updates", "train_trace"):
         parse_int(k, opts[k], minimum=0 if k in ("min_log2", "train_trace") else 1)
-    parse_bool("train_phases", opts["train_phases"])
+    for k in ("train_phases", "autoreset", "python"):
+        parse_bool(k, opts[k])
+    if opts["vector_workers"] != "auto":
+        parse_int("vector_workers", opts["vector_workers"], minimum=1)
     for k in ("log2s", "train_log2s"):
         parse_int_list(k, opts[k], minimum=0)
+    if opts["suite"] in ("train", "all") and not _list(opts["train_log2s"]):  # log2s= empty means the range
+        raise UsageError("train_log2s: empty; give the training batch sizes as powers of two, e.g. train_log2s=10,12")
     for k in ("budget_s", "train_budget_s"):
-        parse_float(k, opts[k])
+        if parse_float(k, opts[k]) < 0:
+            raise UsageError(f"{k} must be >= 0 (0: no budget), got {opts[k]!r}")
     if opts["train_mission_vocab"] != "auto":
         parse_int("train_mission_vocab", opts["train_mission_vocab"], minimum=1)
     return opts
@@ -322,7 +339,7 @@ class Clock:
 def env_suite(opts, log, checkpoint=lambda rows: None):
     rows, notes = [], []
     tasks, workloads = _list(opts["tasks"]), _list(opts["workloads"])
-    autoreset = opts["autoreset"] not in ("0", "false", "False")
+    autoreset = parse_bool("autoreset", opts["autoreset"])
     repeats = int(opts["repeats"])
     unroll = int(opts["unroll"])
     clock = Clock(opts["budget_s"])
@@ -725,12 +742,25 @@ def write_reports(result, out: Path, log, stem="bench", write_json=True):
 
 # -- main ---------------------------------------------------------------------------------------
 
+def read_bench_json(path: Path) -> dict:
+    """A bench.json to redraw (plot=): the file must exist and hold a run's "meta" and "rows"."""
+    if not path.is_file():
+        raise UsageError(f"plot: no such file {str(path)!r}")
+    try:
+        result = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise UsageError(f"plot: {str(path)!r} is not JSON ({e})") from None
+    if not isinstance(result, dict) or not isinstance(result.get("rows"), list) or "meta" not in result:
+        raise UsageError(f"plot: {str(path)!r} is not a bench.json (no \"meta\" and \"rows\" list)")
+    return result
+
+
 def main(argv=None, log=print):
     argv = list(sys.argv[1:] if argv is None else argv)
     opts = parse_opts(argv)
     if opts["plot"]:
         path = Path(opts["plot"])
-        result = json.loads(path.read_text())
+        result = read_bench_json(path)
         write_reports(result, path.parent, log, stem=path.stem, write_json=False)
         return result
     if opts["device"] == "cpu":
@@ -751,7 +781,7 @@ def main(argv=None, log=print):
             "command": "python -m experiments.bench " + " ".join(argv), "options": opts,
             # compiler flags change the numbers (for example command buffers around while loops)
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
-            "autoreset": opts["autoreset"] not in ("0", "false", "False")}
+            "autoreset": parse_bool("autoreset", opts["autoreset"])}
     result = {"meta": meta, "rows": [], "notes": []}
     out = Path(opts["out"])
     out.mkdir(parents=True, exist_ok=True)
@@ -764,7 +794,7 @@ def main(argv=None, log=print):
         return write
 
     if opts["suite"] in ("env", "all"):
-        if opts["python"] not in ("0", "false", "False"):
+        if parse_bool("python", opts["python"]):
             log("paper's stack (Farama minigrid in Python):")
             rows, notes, m = python_suite(opts, log)
             result["rows"] += rows

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 import envs  # noqa: F401  (registers lockedroom, the task space of the benchmarked spec)
-from mrbt_jax.cli import key_values, parse_int, run
+from mrbt_jax.cli import key_values, parse_int, parse_path, run
 from mrbt_jax.spec import load_spec
 from mrbt_jax.spec_files import REPO_ROOT, shipped_spec_path
 from mrbt_jax.tree import build_template, compile_tree
@@ -81,6 +81,7 @@ def make_workloads(mrbt, steps):
 def main(argv):
     opts = {"out": "results/bench_tick", "steps": "200", "min_log2": "10", "max_log2": "16"}
     opts.update(key_values(argv, opts))
+    parse_path("out", opts["out"])
     steps = parse_int("steps", opts["steps"], minimum=1)
     min_log2, max_log2 = (parse_int(k, opts[k], minimum=0) for k in ("min_log2", "max_log2"))
     spec = load_spec(shipped_spec_path("lockedroom"))

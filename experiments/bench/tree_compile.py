@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 from experiments.bench.outputs import median, write_outputs
-from mrbt_jax.cli import key_values, parse_int, parse_int_list, run
+from mrbt_jax.cli import key_values, parse_int, parse_int_list, parse_path, run
 
 OPTS = {"ks": ",".join(str(k) for k in range(2, 17)), "repeats": "3", "batch": "1024",
         "out": "results/bench_compile", "plot": ""}
@@ -156,6 +156,7 @@ def write(data: dict, out: Path) -> None:
 
 def main(argv):
     opts = {**OPTS, **key_values(argv, OPTS)}
+    parse_path("out", opts["out"])
     if opts["plot"]:
         path = Path(opts["plot"])
         write(json.loads(path.read_text()), path.parent)

@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 from experiments.bench.outputs import median, write_outputs
-from mrbt_jax.cli import UsageError, key_values, parse_float, parse_int, parse_int_list, parse_list, run
+from mrbt_jax.cli import UsageError, key_values, parse_float, parse_int, parse_int_list, parse_list, parse_path, run
 
 TASKS = ("doorkey", "lockedroom", "dronesupplier", "pickandplace", "pickandplace2")
 OPTS = {"tasks": ",".join(TASKS), "horizons": "10,15,20,25,30", "sizes": ",".join(str(n) for n in range(5, 17)),
@@ -211,6 +211,7 @@ def write(data: dict, out: Path) -> None:
 
 def main(argv):
     opts = {**OPTS, **key_values(argv, OPTS)}
+    parse_path("out", opts["out"])
     if opts["point"]:
         task, space, h, n, timeout_s = opts["point"].split(":")
         print(json.dumps(measure_point(task, space, int(h), int(n), float(timeout_s))), flush=True)

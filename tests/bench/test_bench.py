@@ -45,6 +45,21 @@ def test_options_are_validated():
         bench.parse_opts(["train_mission_vocab=0"])
     with pytest.raises(SystemExit, match="train_mission_vocab must be a positive int, got 'all'"):
         bench.parse_opts(["train_mission_vocab=all"])
+    with pytest.raises(SystemExit, match="train_task='foo'; valid: doorkey, lockedroom"):
+        bench.parse_opts(["train_task=foo"])
+    with pytest.raises(SystemExit, match="out is empty; give the path to write to"):
+        bench.parse_opts(["out="])
+    for key in ("autoreset", "python"):
+        with pytest.raises(SystemExit, match=f"{key} must be true or false, got 'maybe'"):
+            bench.parse_opts([f"{key}=maybe"])
+    assert bench.parse_opts(["autoreset=no", "python=yes"])["autoreset"] == "no"
+    with pytest.raises(SystemExit, match="vector_workers must be a positive int, got 'many'"):
+        bench.parse_opts(["vector_workers=many"])
+    with pytest.raises(SystemExit, match="train_log2s: empty"):
+        bench.parse_opts(["suite=train", "train_log2s="])
+    assert bench.parse_opts(["suite=env", "train_log2s="])["train_log2s"] == ""  # not read by the env suite
+    with pytest.raises(SystemExit, match=r"train_budget_s must be >= 0 \(0: no budget\), got '-5'"):
+        bench.parse_opts(["train_budget_s=-5"])
     with pytest.raises(SystemExit, match="unroll must be a positive int"):
         bench.parse_opts(["unroll=0"])
     with pytest.raises(SystemExit, match="log2s must be a comma list of ints"):
@@ -181,3 +196,15 @@ def test_train_suite_times_the_rollout_alone(tmp_path):
     assert len(row["rollout_s_all"]) == 3 and row["rollout_s"] == min(row["rollout_s_all"]) > 0
     assert row["rollout_share"] == pytest.approx(row["rollout_s"] / (row["run_s"] / 2))
     assert f"the rollout alone {row['rollout_s']:.3f} s per update" in md
+
+
+def test_plot_names_a_missing_or_foreign_file(tmp_path):
+    with pytest.raises(SystemExit, match="plot: no such file"):
+        bench.main([f"plot={tmp_path / 'none.json'}"], log=lambda *_: None)
+    (tmp_path / "broken.json").write_text("{rows")
+    with pytest.raises(SystemExit, match="is not JSON"):
+        bench.main([f"plot={tmp_path / 'broken.json'}"], log=lambda *_: None)
+    (tmp_path / "other.json").write_text('{"runs": []}')
+    with pytest.raises(SystemExit, match=r"is not a bench.json \(no \"meta\" and \"rows\" list\)"):
+        bench.main([f"plot={tmp_path / 'other.json'}"], log=lambda *_: None)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.json", "other.json"]  # nothing written
