@@ -195,7 +195,7 @@ def check_mission_range(env, vocab: int, base=None):
             return
         top = int(np.max(np.asarray(obs["mission"])))
     if top >= vocab:
-        raise ValueError(f"mission token id {top} >= mission_vocab {vocab}; set ppo.mission_vocab")
+        raise ConfigError(f"mission token id {top} >= mission_vocab {vocab}; set ppo.mission_vocab >= {top + 1}")
 
 
 def default_seeds(cfg: dict) -> int:

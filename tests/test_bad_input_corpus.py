@@ -351,6 +351,8 @@ CLI = [
     ("run unknown ppo key", "run", R + ["ppo.learning_rate=0.1"], 2, r"unknown key 'ppo.learning_rate'"),
     ("run not key=value", "run", ["doorkey"], 2, r"argument 'doorkey' is not key=value"),
     ("run out empty", "run", ["config=doorkey", "out="], 2, r"out is empty; leave it out for its default 'results'"),
+    ("run mission table too small", "run", R + ["ppo.mission_vocab=5"], 2,
+     r"mission token id \d+ >= mission_vocab 5; set ppo.mission_vocab >= \d+"),
     ("run config unknown", "run", ["config=doorkeys"], 2, r"no config 'doorkeys' .*known configs: doorkey"),
     ("run config invalid YAML", "run", ["config={tmp}/invalid.yaml"], 2, r"invalid YAML at line 2"),
     ("run config alias bomb", "run", ["config={tmp}/bomb.yaml"], 2, r"alias bomb"),
