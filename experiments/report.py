@@ -939,6 +939,12 @@ def parse_args(argv: list[str]) -> dict[str, str]:
         args[key] = value
     if "command" in args and "add" not in args:
         raise ReportError("command= goes with add=<loose run files>")
+    if not {"add", "figures", "tables", "docs"} & set(args):
+        raise ReportError("nothing to do: give add=<run folder>, figures=<dir>, tables=print|<file.md> "
+                          "or docs=<file.md>")
+    for key in ("data", "figures", "tables"):
+        if key in args and not args[key].strip():
+            raise ReportError(f"{key} is empty; give the path" + (" (or tables=print)" if key == "tables" else ""))
     return args
 
 

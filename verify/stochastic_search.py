@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.minigrid.constants import BOX, DOOR, KEY
-from mrbt_jax.cli import InputError, UsageError, key_values, parse_choice, parse_int, parse_int_list, run
+from mrbt_jax.cli import InputError, UsageError, key_values, parse_choice, parse_int, parse_int_list, parse_path, run
 
 #: the drop's uniform draw: below any drop probability (drop when eligible) and above (no drop)
 DRAWS = (0.0, 0.99)
@@ -250,6 +250,10 @@ def main(argv=None):
     ablation = parse_choice("ablation", args.get("ablation", "mrbt"), ABLATIONS)
     dynamics = parse_choice("dynamics", args.get("dynamics", "stochastic"), ("stochastic", "deterministic"))
     seeds = parse_int_list("seeds", args.get("seeds", "0"))
+    if not seeds:
+        raise UsageError("seeds is empty; give the reset seeds to search from, e.g. seeds=0,1")
+    if "spec" in args and not args["spec"].strip():
+        raise UsageError("spec is empty; leave it out for the env's shipped spec")
     max_states = parse_int("max_states", args.get("max_states", "400000"), minimum=1)
     try:
         env = envs.make(name, stochastic=dynamics == "stochastic")
@@ -261,7 +265,7 @@ def main(argv=None):
         spec = load_spec(spec_path)
     except (ValueError, FileNotFoundError) as e:  # no spec for the env, or a bad spec file (SpecError)
         raise InputError(str(e)) from None
-    out = Path(args.get("out", f"results/verify/{name}-{dynamics}-search.json"))
+    out = Path(parse_path("out", args["out"]) if "out" in args else f"results/verify/{name}-{dynamics}-search.json")
     report = {"env": name, "spec": str(spec_path), "dynamics": dynamics,
               "ablation": ablation, "draws": DRAWS if dynamics == "stochastic" else (max(DRAWS),), "runs": []}
     searcher = TrapSearch(env, spec, ablation, max_states)
