@@ -103,6 +103,9 @@ def parse_args(argv) -> dict:
             raise BadInput(f"{k} must be {wanted}, got {a[k]!r}")
     if any(w < 0 for w in a["winds"]):
         raise BadInput("winds must be >= 0")
+    for k in ("out", "layout"):  # an empty out= would be read as "not given"
+        if a[k] is not None and not str(a[k]).strip():
+            raise BadInput(f"{k} is empty; leave it out" + (" for <run>/transfer" if k == "out" else ""))
     return a
 
 

@@ -285,6 +285,8 @@ CLI = [
     ("transfer not a run folder", "transfer", ["run={tmp}/none"], 2, r"not a run folder of experiments.run"),
     ("transfer episodes=0", "transfer", ["run={tmp}", "episodes=0"], 2, r"episodes must be a positive int, got 0"),
     ("transfer workers=0", "transfer", ["run={tmp}", "workers=0"], 2, r"workers must be a positive int, got 0"),
+    ("transfer out empty", "transfer", ["run={tmp}", "out="], 2, r"out is empty; leave it out for <run>/transfer"),
+    ("transfer layout empty", "transfer", ["run={tmp}", "layout= "], 2, r"layout is empty; leave it out$"),
     ("transfer masks unknown", "transfer", ["run={tmp}", "masks=all"], 2, r"masks must be paper \| mrbt \| none"),
     ("transfer settings unknown", "transfer", ["run={tmp}", "settings=windy"], 2,
      r"settings='windy': a comma list of deterministic, stochastic"),
