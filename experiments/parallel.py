@@ -39,7 +39,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, run
+from mrbt_jax.cli import UsageError, key_values, parse_choice, parse_float, parse_int, parse_path, run
 
 KEYS = ("jobs", "cores", "cores_per_run", "time_limit", "out", "prune", "accelerator_runs", "status_every")
 USAGE = ("usage: python -m experiments.parallel jobs=<file> [cores=all|N|A-B] [cores_per_run=1] [time_limit=<s>] "
@@ -193,7 +193,7 @@ def main(argv=None) -> int:
         raise UsageError(f"status_every={args['status_every']}: a number of seconds > 0")
     pruning = parse_choice("prune", args.get("prune", "none"), ("none", "latest"))
     slots = parse_int("accelerator_runs", args.get("accelerator_runs", "1"), minimum=1)
-    out = Path(args.get("out", "results"))
+    out = Path(parse_path("out", args["out"]) if "out" in args else "results")
     (out / "logs").mkdir(parents=True, exist_ok=True)
 
     for j in jobs:

@@ -145,6 +145,8 @@ def test_bad_arguments(tmp_path):
                          ("cores_per_run=100000", "more than the")):
         with pytest.raises(UsageError, match=message):
             main([f"jobs={jobs}", arg, f"out={tmp_path / 'res'}"])
+    with pytest.raises(UsageError, match="out is empty; give the path to write to"):
+        main([f"jobs={jobs}", "out="])  # would put the runs and logs/ into the working directory
     allowed = sorted(os.sched_getaffinity(0))
     assert parse_cores("all") == allowed and parse_cores("1") == allowed[:1]
     assert parse_cores(f"{allowed[0]}-{allowed[0]}") == [allowed[0]]
