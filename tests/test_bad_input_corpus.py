@@ -281,6 +281,11 @@ CLI = [
     ("search spec empty", "search", ["env=doorkey", "spec="], 2, r"spec is empty; leave it out for the env's shipped spec"),
     ("search out empty", "search", ["env=doorkey", "out="], 2, r"out is empty; give the path to write to"),
     ("search spec missing", "search", ["env=doorkey", "spec={tmp}/none.yaml"], 2, r"file not found: .*none.yaml"),
+    # experiments.render, experiments.plots
+    ("render out empty", "render", V + ["format=svg", "out= "], 2, r"out is empty; give the path to write to"),
+    ("plots not a run folder", "plots", ["run={tmp}/badrun"], 2,
+     r"run=.*badrun: not a run folder of experiments.run \(no metrics.csv\)"),
+    ("plots run missing", "plots", ["run={tmp}/none"], 2, r"run=.*none: not a run folder"),
     # experiments.transfer
     ("transfer not a run folder", "transfer", ["run={tmp}/none"], 2, r"not a run folder of experiments.run"),
     ("transfer episodes=0", "transfer", ["run={tmp}", "episodes=0"], 2, r"episodes must be a positive int, got 0"),
@@ -293,10 +298,6 @@ CLI = [
     # verify.run
     ("verify only=bogus", "verify", V + ["only=bogus"], 2, r"unknown specification 'bogus'; known: completion_correctness"),
     ("verify out empty", "verify", V + ["out="], 2, r"out is empty; give the path to write to"),
-    ("render out empty", "render", V + ["format=svg", "out= "], 2, r"out is empty; give the path to write to"),
-    ("plots not a run folder", "plots", ["run={tmp}/badrun"], 2,
-     r"run=.*badrun: not a run folder of experiments.run \(no metrics.csv\)"),
-    ("plots run missing", "plots", ["run={tmp}/none"], 2, r"run=.*none: not a run folder"),
     ("verify only=,", "verify", V + ["only=,"], 2, r"only=',' names no check"),
     ("verify only=:0", "verify", V + ["only=:0"], 2, r"unknown specification ''"),
     ("verify only index text", "verify", V + ["only=completion_correctness:x"], 2, r"the subtask index must be an int"),
