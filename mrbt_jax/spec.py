@@ -207,8 +207,14 @@ def spec_from_dict(data: Any, origin: str | None = None) -> Spec:
         for k in sorted(_SUBTASK_KEYS):
             if k not in s:
                 raise SpecError(f"{f}.{k}", "missing", origin)
+        sub_name = _str(s["name"], f"{f}.name", origin)
+        # names identify subtasks in verification reports, traces and LLM feedback
+        earlier = next((j for j, t in enumerate(out) if t.name.strip() == sub_name.strip()), None)
+        if earlier is not None:
+            raise SpecError(f"{f}.name", f"{quote(sub_name)} is also subtasks[{earlier}]'s name; names must differ",
+                            origin)
         out.append(SubtaskSpec(
-            name=_str(s["name"], f"{f}.name", origin),
+            name=sub_name,
             completion=_formula(s["completion"], f"{f}.completion", ts, origin),
             proximity=_formula(s["proximity"], f"{f}.proximity", ts, origin),
             navigate_mask=_mask(s["navigate_mask"], f"{f}.navigate_mask", ts, origin),
