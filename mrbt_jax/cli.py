@@ -22,6 +22,8 @@ import math
 import sys
 from typing import Callable, Iterable, Sequence
 
+from mrbt_jax.safe_yaml import quote
+
 HELP_FLAGS = ("-h", "--help")
 
 
@@ -49,9 +51,9 @@ def _listing(valid: Iterable[str]) -> str:
 
 def key_value_pairs(argv: Sequence[str], valid: Iterable[str] | None = None, usage: str | None = None,
                     ) -> list[tuple[str, str]]:
-    """`key=value` arguments as (key, value) pairs in command-line order. With `valid`, a key not in
-    it is an error listing the valid keys; without, the caller checks the keys (dotted keys such as
-    `ppo.lr`)."""
+    """`key=value` arguments as (key, value) pairs in command-line order; a key given twice is an
+    error. With `valid`, a key not in it is an error listing the valid keys; without, the caller
+    checks the keys (dotted keys such as `ppo.lr`)."""
     valid = None if valid is None else list(valid)
     hint = f"; valid keys: {_listing(valid)}" if valid else ""
     tail = f"\n{usage}" if usage else ""
@@ -63,14 +65,17 @@ def key_value_pairs(argv: Sequence[str], valid: Iterable[str] | None = None, usa
             raise UsageError(f"argument {arg!r} is not key=value{hint}{tail}")
         if valid is not None and key not in valid:
             raise UsageError(f"unknown key {key!r}{hint}{tail}")
+        first = next((v for k, v in pairs if k == key), None)
+        if first is not None:  # which of the two was meant is not ours to guess
+            raise UsageError(f"{key}= given twice ({quote(first)} and {quote(value.strip())}); give it once")
         pairs.append((key, value.strip()))
     return pairs
 
 
 def key_values(argv: Sequence[str], valid: Iterable[str], required: Sequence[str] = (), usage: str | None = None,
                ) -> dict[str, str]:
-    """`key=value` arguments as a dict (a key given twice: the last one counts), every key checked
-    against `valid` and every key of `required` present."""
+    """`key=value` arguments as a dict, every key checked against `valid` and every key of
+    `required` present."""
     valid = list(valid)
     args = dict(key_value_pairs(argv, valid, usage))
     missing = [k for k in required if k not in args]

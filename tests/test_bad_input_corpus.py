@@ -285,6 +285,14 @@ CLI = [
     ("search spec empty", "search", ["env=doorkey", "spec="], 2, r"spec is empty; leave it out for the env's shipped spec"),
     ("search out empty", "search", ["env=doorkey", "out="], 2, r"out is empty; give the path to write to"),
     ("search spec missing", "search", ["env=doorkey", "spec={tmp}/none.yaml"], 2, r"file not found: .*none.yaml"),
+    # a key given twice, whichever command parses it
+    ("run config twice", "run", ["config=lockedroom", "config=doorkey"], 2,
+     r"config= given twice \('lockedroom' and 'doorkey'\); give it once"),
+    ("run ppo key twice", "run", ["config=doorkey", "ppo.lr=1e-3", "ppo.lr=2e-3"], 2,
+     r"ppo.lr= given twice \('1e-3' and '2e-3'\)"),
+    ("verify config twice", "verify", ["config=doorkey", "config=doorkey"], 2, r"config= given twice"),
+    ("search env twice", "search", ["env=doorkey", "env=lockedroom"], 2, r"env= given twice"),
+    ("plots run twice", "plots", ["run={tmp}/badrun", "run={tmp}/badrun2"], 2, r"run= given twice"),
     # experiments.render, experiments.plots
     ("render out empty", "render", V + ["format=svg", "out= "], 2, r"out is empty; give the path to write to"),
     ("plots not a run folder", "plots", ["run={tmp}/badrun"], 2,

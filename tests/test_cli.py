@@ -6,15 +6,17 @@ import pytest
 from mrbt_jax import cli
 
 
-def test_key_values_in_order_and_last_one_wins():
-    assert cli.key_value_pairs(["a=1", "b= x=y ", "a=2"]) == [("a", "1"), ("b", "x=y"), ("a", "2")]
-    assert cli.key_values(["a=1", "a=2"], ("a", "b")) == {"a": "2"}
+def test_key_values_in_order():
+    assert cli.key_value_pairs(["a=1", "b= x=y ", "c="]) == [("a", "1"), ("b", "x=y"), ("c", "")]
+    assert cli.key_values(["b=2", "a=1"], ("a", "b")) == {"a": "1", "b": "2"}
 
 
 @pytest.mark.parametrize("argv, message", [
     (["lockedroom"], "argument 'lockedroom' is not key=value; valid keys: a, b"),
     (["=3"], "argument '=3' is not key=value; valid keys: a, b"),
     (["c=1"], "unknown key 'c'; valid keys: a, b"),
+    (["a=1", "b=0", "a=2"], "a= given twice ('1' and '2'); give it once"),
+    (["a=1", " a =1"], "a= given twice ('1' and '1'); give it once"),
     ([], "missing a=; valid keys: a, b"),
 ])
 def test_bad_command_lines_name_the_argument_and_the_valid_keys(argv, message):
