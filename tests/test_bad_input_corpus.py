@@ -359,7 +359,7 @@ CLI = [
     ("run seeds=true", "run", R + ["seeds=true"], 2, r"seeds must be a positive int or 'auto', got True"),
     ("run seeds=0", "run", R + ["seeds=0"], 2, r"seeds must be a positive int or 'auto', got 0"),
     ("run stochastic=maybe", "run", R + ["stochastic=maybe"], 2, r"stochastic must be true or false, got 'maybe'"),
-    ("run progress=2", "run", R + ["progress=2"], 2, r"progress must be true or false, got 2"),
+    ("run progress=2", "run", ["config=doorkey", "out={tmp}/runs", "progress=2"], 2, r"progress must be true or false, got 2"),
     ("run eval_greedy=sometimes", "run", R + ["eval_greedy=sometimes"], 2, r"eval_greedy must be true or false"),
     ("run total_steps=1e6", "run", R + ["total_steps=1e6"], 2, r"total_steps must be a positive int, got 1000000.0"),
     ("run ablation=MRBT", "run", R + ["ablation=MRBT"], 2, r"ablation='MRBT'; valid: task, procedure, rbt, mrbt"),
